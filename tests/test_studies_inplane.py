@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 import jax
+import jax.experimental.compilation_cache.compilation_cache as cc
 import nbformat
 import numpy as np
 import pytest
@@ -29,9 +30,11 @@ def compile_cache(tmp_path_factory):
                                                "jax_persistent_cache_min_compile_time_secs")}
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    cc.reset_cache()  # the cache is set up once per process: start it over with this folder
     yield path
     for k, v in old.items():
         jax.config.update(k, v)
+    cc.reset_cache()
 
 
 @pytest.fixture(scope="module")

@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     s3.add_argument("--dt", type=_positive("--dt"), default=1e-3)
     s3.add_argument("--out", default="docs")
     s3.set_defaults(func=_cmd_reproduce_seed003)
+    from trackjax.studies.cli_hooks import add_subcommands
+
+    add_subcommands(repsub)  # seed001, seed000, halfcar
 
     cal = sub.add_parser("calibrate", help="fit a strut model to measured data, close the loop")
     cal.add_argument("data", help="data file (native CSV, damper-dyno CSV, .lvm, or CSV + --columns)")

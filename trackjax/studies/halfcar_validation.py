@@ -47,7 +47,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.flatten_util import ravel_pytree
 
 from trackjax.identify import drop as D
 from trackjax.identify.data import load_half_car_drop
@@ -55,6 +54,7 @@ from trackjax.identify.fit import fit_least_squares, nrmse
 from trackjax.identify.params import ParamSpec
 from trackjax.road import RoadInput
 from trackjax.simulate import simulate
+from trackjax.studies.seed000 import rest_jacobian
 from trackjax.vehicles.inplane import InplaneModel, InplaneState, inplane_preset, inplane_replace
 
 MODEL = InplaneModel()
@@ -131,15 +131,7 @@ def _predict(theta, params, data, n_steps):
 
 def modes(params) -> dict:
     """Linear modes at rest: {name: {f_hz, zeta}} from jax.jacfwd of the vector field."""
-    prep = MODEL.prepare(params)
-    u = RoadInput(jnp.zeros(2), jnp.zeros(2))
-    y0 = MODEL.initial_state(params, RoadInput(jnp.zeros((3, 2)), jnp.zeros((3, 2))))
-    flat, unravel = ravel_pytree(y0)
-
-    def f(v):
-        return ravel_pytree(MODEL.vector_field(0.0, unravel(v), (prep, u)))[0]
-
-    lam, vec = np.linalg.eig(np.asarray(jax.jacfwd(f)(flat)))
+    lam, vec = np.linalg.eig(np.asarray(rest_jacobian(params)))
     names = ["z", "vz", "theta", "vtheta", "w0", "w1", "vw0", "vw1", "span_u", "span_v"]
     pos = [names.index(k) for k in ("z", "theta", "w0", "w1")]
     out, hop = {}, 0
@@ -260,6 +252,38 @@ def _mode_cell(m):
     return f"{m['f_hz']:.3f} / {m['zeta']:.3f}"
 
 
+def findings(res) -> list[str]:
+    """Statements computed from the cases (each with its numbers)."""
+    out = []
+    for motion in ("bounce", "roll"):
+        cs = [c for c in res["cases"] if c["meta"].get("motion") == motion]
+        if not cs:
+            continue
+        spr = [c["nrmse_fitted"][k] for c in cs for k in CHANNELS[:2]]
+        uns = [c["nrmse_fitted"][k] for c in cs for k in CHANNELS[2:]]
+        df = [c["modal_fitted"]["bounce"]["f_hz"] / c["modal_measured"]["bounce"]["f_hz"] - 1
+              for c in cs if not c["modal_measured"]["bounce"]["at_bound"]]
+        out.append(f"{motion} drops ({len(cs)} files): fitted NRMSE sprung {min(spr):.2f}-"
+                   f"{max(spr):.2f}, unsprung {min(uns):.2f}-{max(uns):.2f}; model bounce "
+                   f"frequency {100 * min(df):+.1f} to {100 * max(df):+.1f} % off the measured.")
+    roll = [c for c in res["cases"] if c["modal_measured"]["roll"]["excited"]
+            and not c["modal_measured"]["roll"]["at_bound"]]
+    for c in roll:
+        fm, fs = c["modal_measured"]["roll"]["f_hz"], c["modal_fitted"]["roll"]["f_hz"]
+        out.append(f"{c['name']}: roll {fm:.2f} Hz measured vs {fs:.2f} Hz model; with the "
+                   f"README stiffness and arm this means a roll inertia of about "
+                   f"{82.7 * (fs / fm) ** 2:.0f} kg m^2 instead of 82.7 (or a different "
+                   "spring/sensor arm).")
+    for s, v in res["settings"].items():
+        if len(v["c_fit"]) > 1:
+            out.append(f"setting {'undamped' if s == 0 else f'damped{s}'}: fitted c "
+                       f"{min(v['c_fit']):.0f}-{max(v['c_fit']):.0f} N s/m across its files "
+                       "(bounce vs roll drops): one linear c per side does not describe the "
+                       "damper for both motions (candidates: seal friction, velocity-"
+                       "dependent damping; effects the dedicated drop model can add).")
+    return out
+
+
 def markdown(res) -> str:
     lines = [
         "# Half-car drop rig: validation of the in-plane model",
@@ -271,7 +295,15 @@ def markdown(res) -> str:
         "`inplane_preset(\"halfcar_rig\")` = 2-wheel InplaneModel (README constants: body "
         "433 kg, 82.7 kg m^2, wheels 56.1 kg, springs 20.5 kN/m, tyres 147.2 kN/m, stations "
         "+-0.75 m), RK4 at 1 ms from the measured held state. Nominal: c = 100 N s/m per side "
-        "(README). Fitted: c (both sides) and release time on the two sprung channels.",
+        "(README). Fitted: c (both sides) and release time on the two sprung channels. The "
+        "dedicated drop model (trackjax/identify/drop.py, scripts/half_car_drop_report.py) "
+        "also fits stiffness scales, the unsprung reading gain, friction and other effects; "
+        "here only c and t_r are fitted, so the tracked-vehicle code path is checked with the "
+        "README constants.",
+        "",
+        "## Findings",
+        "",
+        *[f"* {x}" for x in findings(res)],
         "",
         "## NRMSE per channel (RMS error / std of the measured channel)",
         "",

@@ -49,7 +49,13 @@ from trackjax.studies.seed001 import (
     static_vs_p0,
     use_all_cores,
 )
-from trackjax.vehicles.inplane import InplaneModel, inplane_inputs, inplane_preset, inplane_replace
+from trackjax.vehicles.inplane import (
+    InplaneModel,
+    InplaneState,
+    inplane_inputs,
+    inplane_preset,
+    inplane_replace,
+)
 
 PRESET = "solomon2011_vehicle"
 MODEL = InplaneModel()
@@ -141,19 +147,29 @@ def _kernel(base, theta, u, k0, dt, save_every):
     return jax.vmap(lambda th, uu: _one(base, th, uu, k0, dt, save_every))(theta, u)
 
 
-def linear_modes(params) -> list[dict]:
-    """Damped modes of the linearisation at rest, seal friction off: f [Hz], zeta, kind."""
-    p = inplane_replace(params, f_piston=0.0, f_rod=0.0)
-    prep = MODEL.prepare(p)
-    nw = p.n_wheels
-    u = RoadInput(jnp.zeros(nw), jnp.zeros(nw))
-    y0 = MODEL.initial_state(p, RoadInput(jnp.zeros((3, nw)), jnp.zeros((3, nw))))
+@jax.jit
+def rest_jacobian(params):
+    """d(vector field)/d(state) at the static equilibrium on level ground (flat state in
+    InplaneState order: z, vz, theta, vtheta, w (N), vw (N), span_u, span_v)."""
+    prep = MODEL.prepare(params)
+    st = prep.static
+    zero = jnp.zeros_like(st.z)
+    y0 = InplaneState(z=st.z, vz=zero, theta=st.theta, vtheta=zero, w=st.w,
+                      vw=jnp.zeros_like(st.w), span_u=zero, span_v=zero)
+    u = RoadInput(jnp.zeros_like(st.w), jnp.zeros_like(st.w))
     flat, unravel = ravel_pytree(y0)
 
     def f(v):
         return ravel_pytree(MODEL.vector_field(0.0, unravel(v), (prep, u)))[0]
 
-    lam, vec = np.linalg.eig(np.asarray(jax.jacfwd(f)(flat)))
+    return jax.jacfwd(f)(flat)
+
+
+def linear_modes(params) -> list[dict]:
+    """Damped modes of the linearisation at rest, seal friction off: f [Hz], zeta, kind."""
+    p = inplane_replace(params, f_piston=0.0, f_rod=0.0)
+    nw = p.n_wheels
+    lam, vec = np.linalg.eig(np.asarray(rest_jacobian(p)))
     half = 0.5 * float(np.ptp(np.asarray(p.stations)))
     pos = np.r_[0, 2, 4:4 + nw, 4 + 2 * nw]  # z, theta, w_i, span_u
     out = []
@@ -243,6 +259,21 @@ def findings(res) -> list[str]:
                        f"{min(cfg['amplitudes']) * 1e3:g}"
                        f" mm, same f: median {np.median(ratio):.2f} (range {min(ratio):.2f}-"
                        f"{max(ratio):.2f}); a linear vehicle gives 1.")
+    same_f = []
+    for a in cfg["amplitudes"]:
+        by_f = {}
+        for r in g:
+            if r["amplitude"] == a:
+                by_f.setdefault(round(r["f_hz"], 6), []).append(r)
+        same_f += [(max(x["hull_acc_rms"] for x in rs) / min(x["hull_acc_rms"] for x in rs),
+                    k, a, sorted(x["wavelength"] for x in rs))
+                   for k, rs in by_f.items() if len(rs) > 1]
+    if same_f:
+        q, f, a, lams = max(same_f)
+        out.append(f"Wavelength filtering: at the same excitation frequency, different "
+                   f"wavelengths give RMS hull accelerations up to {q:.1f}x apart (f = {f:.2f} Hz, "
+                   f"A = {a * 1e3:g} mm, lambda = {', '.join(f'{x:g}' for x in lams)} m): the "
+                   "wheel stations (0.8 m apart) see the road with wavelength-dependent phases.")
     for v, lam, a in cfg["comfort_cases"]:
         rs = [r for r in res["runs"] if r["kind"] == "comfort" and abs(r["speed_kmh"] - v) < 1e-9
               and abs(r["wavelength"] - lam) < 1e-9 and abs(r["amplitude"] - a) < 1e-9 and r["ok"]]
@@ -273,9 +304,10 @@ COMPARISON = """\
   (the nonlinearity finding above): orifice damping grows with flow, the gas spring
   stiffens with stroke, and wheels lift off at large amplitude and frequency.
 * Seed 000 (abstract): the response to sinusoids depends on wavelength, amplitude and
-  speed. Ours: RMS hull acceleration is set by the excitation frequency v/lambda, with peaks
-  at the pitch and bounce modes (about 0.8-1.1 Hz) and a rise again above ~5 Hz towards the
-  wheel and track modes; at a fixed wavelength it is not monotone in speed.
+  speed. Ours: RMS hull acceleration follows the excitation frequency v/lambda, with peaks
+  near the pitch and bounce modes (about 0.8-1.1 Hz) and a rise again above ~5 Hz towards
+  the wheel and track modes, but also the wavelength itself (the wheel-spacing filter in
+  the findings); at a fixed wavelength it is not monotone in speed.
 * Seed 000 (abstract): suspension parameters change ride comfort. Ours: the orifice
   (tube diameter) is the dominant parameter and its best value depends on the excitation:
   a small tube (more damping) is best at the body resonance (~1 Hz), a large one above the

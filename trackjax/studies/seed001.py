@@ -405,8 +405,9 @@ def run(n_seeds=32, duration=8.0, dt=1e-3, config: Config | None = None, progres
     pts = study_points(cfg)
     progress(f"seed001: {len(pts)} points x {cfg.n_seeds} seeds, {cfg.duration:g} s at "
              f"dt = {cfg.dt * 1e3:g} ms, {n_dev} device(s)")
-    results = evaluate(pts, cfg, progress)
+    results = evaluate(pts, cfg, progress, keep_series=True)
     base = inplane_preset(PRESET)
+    k0 = int(round(cfg.settle / (cfg.dt * cfg.save_every)))
     load = np.asarray(MODEL.prepare(base).static.wheel_load)
     rows = []
     for r in results:
@@ -414,13 +415,28 @@ def run(n_seeds=32, duration=8.0, dt=1e-3, config: Config | None = None, progres
                      "summary": summary(r), "seeds": {k: v.tolist() for k, v in
                                                         r["seeds"].items()},
                      "ok": r["ok"].tolist(),
-                     "per_wheel": {k: v.tolist() for k, v in r["per_wheel"].items()}})
+                     "per_wheel": {k: v.tolist() for k, v in r["per_wheel"].items()},
+                     "bands": {k: band_shares(r["series"][k][k0:, 0], cfg.dt * cfg.save_every)
+                               for k in ("gap", "wheel_force_dyn")}})
     return {"config": dataclasses.asdict(cfg), "points": rows, "wall_s": time.time() - t0,
             "static_wheel_load_N": load.tolist(), "devices": n_dev,
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, load average "
                        f"{', '.join(f'{x:.1f}' for x in os.getloadavg())} at the end",
             "nominal": NOMINAL, "engage_length_m": ENGAGE_LENGTH_M,
             "static_vs_p0": static_vs_p0(base, cfg.p0_mpa)}
+
+
+BANDS_HZ = (0.0, 3.0, 10.0, 30.0, math.inf)
+
+
+def band_shares(x, h) -> list[float]:
+    """Shares of the variance of x (sampled every h [s]) in the bands BANDS_HZ (periodogram)."""
+    x = np.asarray(x, dtype=float)
+    p = np.abs(np.fft.rfft(x - x.mean())) ** 2
+    f = np.fft.rfftfreq(x.size, h)
+    tot = max(float(p[1:].sum()), 1e-300)
+    return [float(p[1:][(f[1:] >= a) & (f[1:] < b)].sum()) / tot
+            for a, b in zip(BANDS_HZ[:-1], BANDS_HZ[1:], strict=True)]
 
 
 def static_vs_p0(base, p0_mpa) -> list[dict]:
@@ -549,12 +565,14 @@ class Claim(NamedTuple):
 
 
 _OPT_NOTE = (
-    "Our optimum is the same at every speed: D_rms and F_rms are set by the wheel bouncing "
-    "on its pad (wheel-hop band), whose best damping depends on wheel mass, pad stiffness and "
-    "lever ratio, not on speed. A speed-dependent optimum needs the dominant response to move "
-    "between hull and wheel modes as speed rises, e.g. through a track that carries the input "
-    "of neighbouring wheels, sprocket and idler (seed 001's 101-plate RecurDyn track, "
-    "grousers in a deformable ground); our track is a road filter + pad per wheel.")
+    "With the ISO 8608 spectrum at w = 2 the road velocity under the wheels is white in time "
+    "with an intensity proportional to v: a higher speed scales the input without changing its "
+    "shape, so for a linear vehicle the best damping would not depend on speed. What is left is "
+    "the nonlinearity: the turbulent tube (dp ~ Q^1.75) damps relatively more at higher flow, "
+    "which favours a slightly LARGER tube at higher speed (ours: +0.1-0.2 mm from 20 to "
+    "47 km/h). The paper's decrease needs an input whose spectral shape changes with speed "
+    "(e.g. a band-limited road file, whose cut-off v n_max moves with v, or w != 2) or track "
+    "dynamics that our per-wheel road filter + pad contact lack.")
 _S_NOTE = (
     "Read about the static position, our stroke stays far from 66.7 mm RMS: the gas spring "
     "stiffens as it compresses and the bump stop (170 mm, static ~45 mm) caps the travel. "
@@ -952,11 +970,28 @@ def markdown(res) -> str:
                          f"{_ci(s['driver_wk_rms'], 'driver_wk_rms')} |")
     else:
         lines.append("Skipped: ../shared/data/road_profiles/ not present.")
-    lines += ["", DISCUSSION, ""]
+    lines += ["", "## Spectra (seed 0, front wheel, class "
+              f"{cfg['full_class']}, {max(cfg['speeds_kmh']):g} km/h)", "",
+              "Shares of the variance of the track-wheel gap and of the dynamic wheel force in "
+              "0-3 Hz (hull bounce and pitch), 3-10, 10-30 (wheel on its pad) and above 30 Hz:",
+              "", "| d [mm] | gap | wheel force |", "|---|---|---|"]
+    for x in cfg["diameters_mm"]:
+        r = _point_row(res, full, max(cfg["speeds_kmh"]), d_mm=x)
+        if r is not None and "bands" in r:
+            lines.append(f"| {x:g} | " + " | ".join(
+                " / ".join(f"{v:.2f}" for v in r["bands"][k]) for k in ("gap", "wheel_force_dyn"))
+                + " |")
+    lines += ["", discussion(res), ""]
     return "\n".join(lines)
 
 
-DISCUSSION = """## Reading the results
+def discussion(res) -> str:
+    """The closing section of seed001.md (numbers from ``res``)."""
+    cfg = res["config"]
+    r = _point_row(res, f"iso:{cfg['full_class']}", max(cfg["speeds_kmh"]),
+                   d_mm=max(cfg["diameters_mm"]))
+    low = r["bands"]["gap"][0] if r is not None and "bands" in r else math.nan
+    return f"""## Reading the results
 
 * **Road class.** On class G as printed the nominal vehicle at 47 km/h has its worst wheel
   off the ground most of the time, a hull RMS acceleration above 1 g and gaps of tenths of a
@@ -966,21 +1001,25 @@ DISCUSSION = """## Reading the results
   nominal vehicle meets the gap criterion (the rule that chose E); class F already fails it.
   The G columns of the claims table are kept for completeness.
 * **Tube diameter.** D_rms and F_rms have a clear interior minimum near 6.5-7 mm at every
-  speed, close to Table 3's 6 mm; below it the unit locks up (the wheel rides on its pad
-  with the hull), above it the wheels are under-damped; the slopes are steeper on the small
-  side, as the paper says. The optimum does not move with speed in our model (claims 3-4).
+  speed, close to Table 3's 6 mm; below it the tube nearly locks the unit, above it the
+  hull's bounce and pitch are under-damped and lift the wheels (spectra above: at
+  d = {max(cfg["diameters_mm"]):g} mm, {100 * low:.0f} % of the gap's variance is below
+  3 Hz); the slopes are steeper on the small side, as the paper says. The optimum does
+  not move with speed in our model (claims 3-4; why: the note there).
 * **Charge pressure.** At a fixed static load a lower p0 means a smaller gas volume at the
   static position, i.e. a stiffer gas spring and a static stroke closer to the bump stop
   (table above); p0 = 10 MPa exceeds the static gas pressure, so the unit rests on its
   rebound stop. Hence D_rms rises as p0 falls, with a knee at about 2 MPa at 30-47 km/h
   (as in the paper), but F_rms falls as p0 rises to ~7 MPa (opposite to the paper) and
-  jumps at 10 MPa. The paper's stroke claims are met only if S is read from full extension
-  (the '_abs' rows), where the static compression dominates.
+  jumps at 10 MPa. The paper's stroke trend (S rising as p0 falls) appears only if S is
+  read from full extension (the '_abs' rows), where the static compression dominates; even
+  then there is no knee at 1.5 MPa.
 * **Tension.** W_rms grows clearly as p_T falls (span stiffness 4T/l_s); F_D grows only a
   few per cent, since our tensioner changes only its preload with p_T.
-* **Wheel force criterion.** F_rms exceeds 1/3 of the static wheel load on every road
-  rougher than class D at 47 km/h: the pad contact on rigid ground makes the wheel force
-  impulsive and wheels lift off; seed 001 gives no F_rms values to compare, and its
+* **Wheel force criterion.** F_rms exceeds 1/3 of the static wheel load (F_ratio > 1) on
+  every ISO class of the class scan at 47 km/h and on class E at every speed; only the
+  smooth measured road (sorel) meets it. The pad contact on rigid ground makes the wheel
+  force impulsive and wheels lift off; seed 001 gives no F_rms values to compare, and its
   deformable ground and 101-plate track would soften these impacts.
 """
 
