@@ -1,0 +1,422 @@
+"""Tracked platform with bounce, pitch and roll on two tracks of N road wheels (seed 002).
+
+Generalises :mod:`trackjax.vehicles.inplane` to two sides and shares its components:
+the wheel-track-ground contact, track tension and loop length of track.py, the trailing
+arm of kinematics.py (through suspension.py), and the suspension protocol of inplane.py.
+With identical sides and a symmetric road it reduces to the in-plane model with
+``sides = 2`` (tests/test_platform.py checks bounce and pitch agree to 1e-9).
+
+DOFs: hull bounce z (CG, up), pitch theta (nose up), roll phi (left side up) [m, rad,
+small angles: the hull point at (x, y) moves z + x theta + y phi], wheel displacements
+w[s, i] (s = 0 left, 1 right; i = 0 front .. N-1), and one internal (hysteresis) state
+h[s, i] per suspension element (zero rate for stateless elements). Stations x_i are from
+the CG, forward positive; the tracks run at y = +b/2 (left) and -b/2 (right), b the track
+gauge. Travel f = w - z - x theta - y phi (hull frame, up). Equations (g gravity, F_s the
+element's wheel force incl. an axle's damper, Q the track force)::
+
+    m_s z''      = sum_{s,i} (F_s - Q) - m_s g
+    I_y theta''  = sum_{s,i} x_i (F_s - Q)
+    I_x phi''    = sum_{s,i} y_s (F_s - Q)
+    m_u w''      = -F_s + F_c + Q - m_u g
+    h'           = hysteresis_rate(f, f', h)                 (suspension.py (b))
+    F_c = contact_force(q - w, q' - w')                      (track.py (a))
+    Q[s] = -T_s dL_s/df[s],  T_s = tension(L_s - L_st,s, L_s')  (track.py (b), per side)
+
+Static equilibrium (``prepare``): z, theta, phi, w solve the 3 + 2N balances on level
+ground with h = 0 and T = T0 (defines L_st per side; Newton under stop_gradient, then one
+differentiable step, as inplane.py). ``initial_state`` re-solves on the road heights at
+t = 0. Approximations: those of inplane.py (small angles, fixed stations, vertical
+wheel points) plus: principal hull axes (no products of inertia), CG on the centre line,
+no track jumping span, friction state starts at zero (the backbone carries the load).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from trackjax._validate import check_choice, check_positive
+from trackjax.road import RoadInput, wheel_inputs
+from trackjax.vehicles import track as trk
+from trackjax.vehicles.suspension import (
+    DEG,
+    RotaryArm,
+    SpringPack,
+    TorsionBar,
+    WheelDamper,
+    pack_stiffness_for_frequency,
+)
+
+__all__ = [
+    "PlatformParams",
+    "PlatformState",
+    "PlatformStatic",
+    "PlatformModel",
+    "platform_inputs",
+    "wheel_envelope",
+    "platform_preset",
+    "PLATFORM_CONFIGS",
+]
+
+G = 9.81
+PLATFORM_CONFIGS = ("basic", "first_modernised", "second_modernised")
+_SPRINGS = (TorsionBar, SpringPack)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlatformParams:
+    """Two-track platform (SI). Per-wheel quantities are for one road wheel.
+
+    sprung_mass: hull mass m_s [kg]; pitch_inertia: I_y [kg m^2]; roll_inertia: I_x
+    [kg m^2] (about the CG); unsprung_mass: m_u per road wheel [kg];
+    stations: x_i of the road wheels from the CG, forward positive, strictly decreasing
+      [m], shape (N,); track_gauge: b, lateral distance of the track centre lines [m];
+    springs: tuple of N elements (TorsionBar or SpringPack), one per axle, both sides;
+    dampers: tuple of N entries, WheelDamper or None, one per axle, both sides;
+    contact: track.ContactParams (per wheel); track: track.TrackParams (each side) or None;
+    gravity: g [m/s^2].
+    """
+
+    sprung_mass: float
+    pitch_inertia: float
+    roll_inertia: float
+    unsprung_mass: float
+    stations: jax.Array
+    track_gauge: float
+    springs: tuple
+    dampers: tuple
+    contact: trk.ContactParams
+    track: object = None
+    gravity: float = G
+
+    @property
+    def n_wheels(self) -> int:
+        return int(np.shape(self.stations)[0])
+
+    def validate(self):
+        check_positive("sprung_mass", self.sprung_mass, "kg")
+        check_positive("pitch_inertia", self.pitch_inertia, "kg m^2")
+        check_positive("roll_inertia", self.roll_inertia, "kg m^2")
+        check_positive("unsprung_mass", self.unsprung_mass, "kg")
+        check_positive("track_gauge", self.track_gauge, "m")
+        check_positive("gravity", self.gravity, "m/s^2")
+        x = np.asarray(self.stations, dtype=float)
+        if x.ndim != 1 or x.size < 2 or not np.all(np.isfinite(x)):
+            raise ValueError(f"stations = {self.stations!r}; allowed: 1-D, >= 2 finite values [m]")
+        if np.any(np.diff(x) >= 0.0):
+            k = int(np.argmax(np.diff(x) >= 0.0)) + 1
+            raise ValueError(f"stations[{k}] = {x[k]!r} m is not behind stations[{k - 1}] = "
+                             f"{x[k - 1]!r} m; allowed: strictly decreasing (front first)")
+        n = x.size
+        for name, seq, kinds in (("springs", self.springs, _SPRINGS),
+                                 ("dampers", self.dampers, (WheelDamper, type(None)))):
+            if not isinstance(seq, tuple) or len(seq) != n:
+                raise ValueError(f"{name} has {len(seq) if isinstance(seq, tuple) else seq!r} "
+                                 f"entries; allowed: a tuple of {n} (one per axle)")
+            for i, el in enumerate(seq):
+                if not isinstance(el, kinds):
+                    allowed = " or ".join(k.__name__ for k in kinds)
+                    raise ValueError(f"{name}[{i}] is a {type(el).__name__}; allowed: {allowed}")
+                if el is not None:
+                    el.validate()
+        self.contact.validate()
+        if self.track is not None:
+            self.track.validate()
+        return self
+
+
+jax.tree_util.register_dataclass(
+    PlatformParams, data_fields=[f.name for f in dataclasses.fields(PlatformParams)],
+    meta_fields=[])
+
+
+class PlatformState(NamedTuple):
+    """z, vz [m, m/s]; theta, vtheta, phi, vphi [rad, rad/s] (scalars); w, vw [m, m/s] and
+    h (hysteresis state, [N m] for a spring pack), shape (2, N): side (left, right) x axle."""
+
+    z: jax.Array
+    vz: jax.Array
+    theta: jax.Array
+    vtheta: jax.Array
+    phi: jax.Array
+    vphi: jax.Array
+    w: jax.Array
+    vw: jax.Array
+    h: jax.Array
+
+
+class PlatformStatic(NamedTuple):
+    """Level-ground static equilibrium: z, theta, phi; w, travel, wheel_load,
+    suspension_force (2, N) [m, N]; loop_length L_st (2,) [m]; tension T0 (2,) [N]."""
+
+    z: jax.Array
+    theta: jax.Array
+    phi: jax.Array
+    w: jax.Array
+    travel: jax.Array
+    wheel_load: jax.Array
+    suspension_force: jax.Array
+    loop_length: jax.Array
+    tension: jax.Array
+
+
+class PlatformPrepared(NamedTuple):
+    params: PlatformParams
+    static: PlatformStatic
+
+
+def _lateral(p):
+    b = 0.5 * p.track_gauge
+    return jnp.stack([b, -b])[:, None] * jnp.ones((1, p.n_wheels))
+
+
+def _suspension(p, f, fd, h):
+    """Element forces and hysteresis rates, (2, N): one element (+ damper) per axle."""
+    forces, rates = [], []
+    for i, (spring, damper) in enumerate(zip(p.springs, p.dampers, strict=True)):
+        fi, fdi, hi = f[:, i], fd[:, i], h[:, i]
+        force = spring.wheel_force(fi, fdi, hi)
+        if damper is not None:
+            force = force + damper.wheel_force(fi, fdi)
+        forces.append(force)
+        rates.append(spring.hysteresis_rate(fi, fdi, hi))
+    return jnp.stack(forces, axis=1), jnp.stack(rates, axis=1)
+
+
+def _loads(p, y, q, qd, l_st, t_fixed=None):
+    x, yl = p.stations, _lateral(p)
+    f = y.w - y.z - x * y.theta - yl * y.phi
+    fd = y.vw - y.vz - x * y.vtheta - yl * y.vphi
+    fs, dh = _suspension(p, f, fd, y.h)
+    delta = q - y.w
+    fc = trk.contact_force(p.contact, delta, qd - y.vw)
+    if p.track is None:
+        t, qf, length = None, jnp.zeros_like(f), None
+    else:
+        length, grad = jax.vmap(lambda ff: trk.loop_length_gradient(p.track, x, ff))(f)
+        if t_fixed is None:
+            t = trk.tension(p.track, length - l_st, jnp.sum(grad * fd, axis=1))
+        else:
+            t = t_fixed * jnp.ones(2, dtype=f.dtype)
+        qf = -t[:, None] * grad
+    net = fs - qf
+    return dict(f=f, fd=fd, fs=fs, dh=dh, delta=delta, fc=fc, t=t, qf=qf, length=length,
+                hull_force=jnp.sum(net) - p.sprung_mass * p.gravity,
+                pitch_moment=jnp.sum(x * net), roll_moment=jnp.sum(yl * net),
+                wheel_force=-fs + fc + qf - p.unsprung_mass * p.gravity)
+
+
+def _at_rest(p, x):
+    n = p.n_wheels
+    zero = jnp.zeros_like(x[0])
+    w = x[3:].reshape(2, n)
+    return PlatformState(z=x[0], vz=zero, theta=x[1], vtheta=zero, phi=x[2], vphi=zero,
+                         w=w, vw=jnp.zeros_like(w), h=jnp.zeros_like(w))
+
+
+def _residual(p, x, q, l_st, t_fixed):
+    ld = _loads(p, _at_rest(p, x), q, jnp.zeros_like(q), l_st, t_fixed)
+    return jnp.concatenate([jnp.stack([ld["hull_force"], ld["pitch_moment"], ld["roll_moment"]]),
+                            ld["wheel_force"].reshape(-1)])
+
+
+def _solve_static(p, q, x0, l_st, t_fixed, n_steps):
+    """Newton (central-difference Jacobian) without gradient, then one differentiable
+    step with the Jacobian held fixed: carries the implicit derivative (inplane.py)."""
+    m = x0.shape[0]
+    h = 0.1 * float(jnp.finfo(x0.dtype).eps) ** (1.0 / 3.0)
+    eye = h * jnp.eye(m, dtype=x0.dtype)
+    p_ng = lax.stop_gradient(p)
+
+    def res(pp, xx):
+        return _residual(pp, xx, q, l_st, t_fixed)
+
+    def step(_, carry):
+        x, _ = carry
+        r_pm = jax.vmap(lambda xx: res(p_ng, xx))(jnp.concatenate([x + eye, x - eye]))
+        jac = ((r_pm[:m] - r_pm[m:]) / (2.0 * h)).T
+        return x - jnp.linalg.solve(jac, res(p_ng, x)), jac
+
+    x0 = lax.stop_gradient(x0)
+    x, jac = lax.fori_loop(0, n_steps, step, (x0, jnp.eye(m, dtype=x0.dtype)))
+    x, jac = lax.stop_gradient(x), lax.stop_gradient(jac)
+    return x - jnp.linalg.solve(jac, res(p, x))
+
+
+def _guess(p, q):
+    n = p.n_wheels
+    load = p.sprung_mass * p.gravity / (2 * n)
+    f0 = jnp.stack([s.travel_guess(load) for s in p.springs])
+    w = q - (load + p.unsprung_mass * p.gravity) / p.contact.pad_stiffness
+    r = jnp.mean(w, axis=0) - f0
+    x = p.stations
+    xm, rm = jnp.mean(x), jnp.mean(r)
+    theta = jnp.sum((x - xm) * (r - rm)) / jnp.sum((x - xm) ** 2)
+    return jnp.concatenate([jnp.stack([rm - theta * xm, theta, jnp.zeros_like(theta)]),
+                            w.reshape(-1)])
+
+
+class PlatformModel:
+    """Model object (DESIGN.md item 4); inputs: RoadInput(q, qdot), each (2N+1, 2, n)."""
+
+    def __init__(self, n_newton: int = 30, n_start: int = 8):
+        self.n_newton = int(n_newton)
+        self.n_start = int(n_start)
+
+    def prepare(self, params: PlatformParams) -> PlatformPrepared:
+        p = params
+        dtype = jnp.asarray(p.stations).dtype
+        t0 = None if p.track is None else trk.static_tension(p.track)
+        q = jnp.zeros((2, p.n_wheels), dtype=dtype)
+        x = _solve_static(p, q, _guess(p, q), 0.0, t0, self.n_newton)
+        y = _at_rest(p, x)
+        ld = _loads(p, y, q, q, 0.0, t0)
+        zero2 = jnp.zeros(2, dtype=dtype)
+        l_st = zero2 if p.track is None else ld["length"]
+        tens = zero2 if p.track is None else ld["t"]
+        static = PlatformStatic(z=y.z, theta=y.theta, phi=y.phi, w=y.w, travel=ld["f"],
+                                wheel_load=ld["fc"], suspension_force=ld["fs"],
+                                loop_length=l_st, tension=tens)
+        return PlatformPrepared(p, static)
+
+    def initial_state(self, params, inputs):
+        p, st = self.prepare(params)
+        q = jnp.asarray(inputs.q)[0] + jnp.zeros_like(st.w)
+        x0 = jnp.concatenate([jnp.stack([st.z + jnp.mean(q), st.theta, st.phi]),
+                              (st.w + q).reshape(-1)])
+        return _at_rest(p, _solve_static(p, q, x0, st.loop_length, None, self.n_start))
+
+    def _evaluate(self, prep, y, u):
+        p, st = prep
+        ld = _loads(p, y, u.q, u.qdot, st.loop_length)
+        acc = (ld["hull_force"] / p.sprung_mass, ld["pitch_moment"] / p.pitch_inertia,
+               ld["roll_moment"] / p.roll_inertia, ld["wheel_force"] / p.unsprung_mass)
+        return ld, acc
+
+    def vector_field(self, t, y, args):
+        prep, u = args
+        ld, (az, ath, aph, aw) = self._evaluate(prep, y, u)
+        return PlatformState(z=y.vz, vz=az, theta=y.vtheta, vtheta=ath, phi=y.vphi, vphi=aph,
+                             w=y.vw, vw=aw, h=ld["dh"])
+
+    def outputs(self, prep, y, u):
+        """hull_acc [m/s^2] (vertical, CG), pitch_acc, roll_acc [rad/s^2]; pitch, roll [rad];
+        pitch_rate, roll_rate [rad/s]; z [m]; (2, N): travel [m], wheel_force (pad, static +
+        dynamic) [N], suspension_force [N], hysteresis h [N m], road [m];
+        tension (2,) [N] with a track."""
+        p, st = prep
+        ld, (az, ath, aph, _) = self._evaluate(prep, y, u)
+        out = {"hull_acc": az, "pitch_acc": ath, "roll_acc": aph, "pitch": y.theta,
+               "roll": y.phi, "pitch_rate": y.vtheta, "roll_rate": y.vphi, "z": y.z,
+               "travel": ld["f"], "wheel_force": ld["fc"], "suspension_force": ld["fs"],
+               "hysteresis": y.h, "road": u.q}
+        if p.track is not None:
+            out["tension"] = ld["t"]
+        return out
+
+
+# ----------------------------------------------------------------------- inputs
+def wheel_envelope(z, dx, radius):
+    """Centre path of a rigid disc of ``radius`` [m] rolling on profile z [m] (spacing dx),
+    minus the radius: q(x) = max_|u|<=r [z(x+u) + sqrt(r^2 - u^2)] - r. numpy (inputs)."""
+    z = np.asarray(z, dtype=float)
+    k = int(np.floor(radius / dx))
+    u = dx * np.arange(-k, k + 1)
+    lift = np.sqrt(np.maximum(radius**2 - u**2, 0.0)) - radius
+    pad = np.concatenate([np.full(k, z[0]), z, np.full(k, z[-1])])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * k + 1)
+    return np.max(win + lift[None, :], axis=1)
+
+
+def platform_inputs(params, z_left, z_right, dx, speed, dt, n_steps, x_start=None):
+    """RoadInput (2N+1, 2, N): left and right profiles [m] on x_k = k dx, delayed by
+    station (offsets stations[0] - stations[i]); see road.wheel_inputs."""
+    x = np.asarray(params.stations, dtype=float)
+    offs = tuple(x[0] - x)
+    sides = [wheel_inputs(jnp.asarray(zz), dx, speed, dt, n_steps, offsets=offs, x_start=x_start)
+             for zz in (z_left, z_right)]
+    return RoadInput(q=jnp.stack([s.q for s in sides], axis=1),
+                     qdot=jnp.stack([s.qdot for s in sides], axis=1))
+
+
+# ----------------------------------------------------------------------- presets
+def _notes_off(table):
+    return {k: v for k, v in table.items() if k not in ("source", "notes")}
+
+
+def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> PlatformParams:
+    """Validated PlatformParams of one configuration (``PLATFORM_CONFIGS``) of a preset.
+
+    Derived values (docs/seed002.md): stations evenly spaced over the ground-contact
+    length, shifted by the CG offset; box inertias of the hull; the pack stiffness from the
+    test-stand frequency (:func:`suspension.pack_stiffness_for_frequency`) and its friction
+    torque as a fraction of the stand's static torque; the constant idler force converted
+    to track tension T = F / (1 + cos psi_rear). ``overrides``: PlatformParams fields.
+    """
+    from trackjax.presets import load_preset
+
+    data = load_preset(name)
+    check_choice("config", config, tuple(data["config"]))
+    veh, cfg = data["vehicle"], data["config"][config]
+    n = int(veh["n_wheels"])
+    check_positive("vehicle.n_wheels", n - 1)
+    m = float(cfg["hull_mass"])
+    check_positive("config.hull_mass", m, "kg")
+    g = float(veh["gravity"])
+    a = data["arm"]
+    arm = RotaryArm(a["arm_length"], a["alpha_rebound_deg"] * DEG, a["alpha_bump_deg"] * DEG)
+    arm.validate()
+    bar = TorsionBar(stiffness=data["torsion_bar"]["stiffness_nm_per_deg"] / DEG, arm=arm)
+    sp = data["spring_pack"]
+    stand_cfg = sp["stand_mass_share"]
+    check_choice("spring_pack.stand_mass_share", stand_cfg, tuple(data["config"]))
+    stand_mass = float(data["config"][stand_cfg]["hull_mass"]) / (2 * n)
+    k_pack = pack_stiffness_for_frequency(sp["stand_frequency"], stand_mass, arm, g)
+    n_sp = int(sp["n_springs"])
+    # static torque on the stand: M = m g R cos(alpha) at the loaded angle (solved in
+    # pack_stiffness_for_frequency's inner root; recomputed here by fixed point)
+    alpha = arm.alpha_rebound
+    for _ in range(200):
+        alpha = arm.alpha_rebound + stand_mass * g * arm.arm_length * np.cos(alpha) / k_pack
+    m_stand = k_pack * (alpha - arm.alpha_rebound)
+    pack = SpringPack(spring_stiffness=k_pack / n_sp,
+                      spring_friction=sp["friction_fraction"] * m_stand / n_sp,
+                      transition_angle=sp["transition_angle_deg"] * DEG, arm=arm,
+                      rate_width=sp["rate_width"], n_springs=n_sp)
+    kinds = tuple(cfg["springs"])
+    if len(kinds) != n:
+        raise ValueError(f"config.{config}.springs has {len(kinds)} entries; allowed: {n}")
+    for i, k in enumerate(kinds):
+        check_choice(f"config.{config}.springs[{i}]", k, ("bar", "pack"))
+    springs = tuple(bar if k == "bar" else pack for k in kinds)
+    damper = WheelDamper(**_notes_off(data["damper"]))
+    dampers = tuple(damper if i in (0, n - 1) else None for i in range(n))
+    length = float(veh["ground_contact_length"])
+    stations = 0.5 * length - length * np.arange(n) / (n - 1) - float(cfg["cg_forward"])
+    box = (veh["hull_length"], veh["hull_width"], veh["hull_height"])
+    tr = data["track"]
+    base = {k: tr[k] for k in ("front_span_dx", "front_span_dy", "rear_span_dx",
+                               "rear_span_dy", "span_mass", "span_damping", "tension_width")}
+    check_choice(f"config.{config}.idler", cfg["idler"], ("locked", "constant"))
+    if cfg["idler"] == "locked":
+        tension, k_t = float(cfg["locked_tension"]), float(cfg["locked_stiffness"])
+    else:
+        psi = np.arctan2(tr["rear_span_dy"], tr["rear_span_dx"])
+        tension, k_t = float(cfg["idler_force"]) / (1.0 + np.cos(psi)), 0.0
+    check_positive(f"config.{config} track tension", tension, "N")
+    track = trk.TrackParams(tension_pressure=tension / tr["tensioner_area"],
+                            tensioner_area=tr["tensioner_area"], tensioner_stiffness=k_t,
+                            tensioner_damping=0.0, sprocket_front=True, **base)
+    params = PlatformParams(
+        sprung_mass=m, pitch_inertia=m * (box[0] ** 2 + box[2] ** 2) / 12.0,
+        roll_inertia=m * (box[1] ** 2 + box[2] ** 2) / 12.0,
+        unsprung_mass=float(veh["unsprung_mass"]),
+        stations=jnp.asarray(stations, dtype=jnp.result_type(float)),
+        track_gauge=float(veh["track_gauge"]), springs=springs, dampers=dampers,
+        contact=trk.ContactParams(**_notes_off(data["contact"])), track=track, gravity=g)
+    return dataclasses.replace(params, **overrides).validate()
