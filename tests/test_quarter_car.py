@@ -161,6 +161,57 @@ def test_grad_through_checkpointed_scan_equals_plain():
     assert float(g_ckpt) == pytest.approx(float(g_plain), rel=1e-12)
 
 
+@pytest.mark.parametrize("save_every,chunk", [(1, None), (5, None), (1, 50), (5, 50)])
+def test_running_statistics_equal_stored_signal(save_every, chunk):
+    """simulate(running=...) accumulates at every step, whatever save_every/checkpointing."""
+    dt, n, k0 = 1e-3, 1000, 200
+    p = quarter_car_preset(strut="model1")
+    road = sine_road(dt, n)
+    full = simulate(MODEL, p, road, dt, outputs=("tire_force", "body_acc")).out
+    sol = simulate(MODEL, p, road, dt, outputs=("body_acc",), save_every=save_every,
+                   checkpoint_chunk=chunk, running=("tire_force", "body_acc"), running_from=k0)
+    np.testing.assert_allclose(sol.out["body_acc"], full["body_acc"][::save_every], rtol=1e-12,
+                               atol=1e-9)
+    for name in ("tire_force", "body_acc"):
+        x = np.asarray(full[name][k0:])
+        st = sol.stats[name]
+        assert float(st["count"]) == n + 1 - k0
+        assert float(st["mean"]) == pytest.approx(x.mean(), rel=1e-11, abs=1e-9)
+        assert float(st["var"]) == pytest.approx(x.var(), rel=1e-9)
+        assert float(st["mean_square"]) == pytest.approx(np.mean(x * x), rel=1e-11)
+        assert float(st["min"]) == x.min() and float(st["max"]) == x.max()
+    # DLC (seed 003 eq. 18: RMS of F - F_static over F_static) from the statistics
+    fs, st = float(p.static_load()), sol.stats["tire_force"]
+    dlc_running = np.sqrt(float(st["var"]) + (float(st["mean"]) - fs) ** 2) / fs
+    assert dlc_running == pytest.approx(float(dlc(full["tire_force"][k0:], fs)), rel=1e-9)
+
+
+def test_running_statistics_gradient_and_float32():
+    """Gradient through the Welford carry equals that of the stored signal; float32 keeps
+    the variance of a force with a large mean (the reason for Welford's update)."""
+    dt, n, k0 = 1e-3, 800, 100
+    base = quarter_car_preset(strut="model1")
+    road = sine_road(dt, n)
+
+    def var_run(p0, **kw):
+        p = dataclasses.replace(base, strut=dataclasses.replace(base.strut, p0=p0))
+        return simulate(MODEL, p, road, dt, outputs=(), running=("tire_force",),
+                        running_from=k0, **kw).stats["tire_force"]["var"]
+
+    def var_stored(p0):
+        p = dataclasses.replace(base, strut=dataclasses.replace(base.strut, p0=p0))
+        return jnp.var(simulate(MODEL, p, road, dt, outputs=("tire_force",)).out["tire_force"][k0:])
+
+    p0 = base.strut.p0
+    g_run = float(jax.grad(var_run)(p0, checkpoint_chunk=40))
+    g_ref = float(jax.grad(var_stored)(p0))
+    assert np.isfinite(g_run) and g_run != 0.0
+    assert g_run == pytest.approx(g_ref, rel=1e-8)
+    v64 = float(var_run(p0))
+    v32 = float(var_run(jnp.float32(p0), dtype=jnp.float32))
+    assert v32 == pytest.approx(v64, rel=1e-3)
+
+
 def test_jit_vmap_invariance_and_no_retrace():
     dt, n = 1e-3, 1000
     base = quarter_car_preset(strut="consistent3")
@@ -213,6 +264,10 @@ def test_simulate_rejects_bad_arguments():
         simulate(MODEL, p, flat(10), 1e-3, method="rk45")
     with pytest.raises(ValueError, match="unknown outputs"):
         simulate(MODEL, p, flat(10), 1e-3, outputs=("nope",))
+    with pytest.raises(ValueError, match="unknown running outputs"):
+        simulate(MODEL, p, flat(10), 1e-3, running=("nope",))
+    with pytest.raises(ValueError, match="running_from"):
+        simulate(MODEL, p, flat(10), 1e-3, running=("tire_force",), running_from=11)
 
 
 @pytest.mark.parametrize("field,value", [("body_mass", 0.0), ("axle_mass", -1.0),

@@ -51,12 +51,14 @@ class Solution(NamedTuple):
     ys: state pytree, each leaf shape (M+1, ...), or None when not kept.
     out: dict of output signals, each shape (M+1, ...).
     y_final: state after the last step (for chaining runs).
+    stats: running statistics of the ``running`` outputs (see :func:`simulate`), or None.
     """
 
     ts: jax.Array
     ys: Any
     out: dict
     y_final: Any
+    stats: dict | None = None
 
 
 def half_step_times(t_end: float, dt: float, t0: float = 0.0):
@@ -140,6 +142,8 @@ def simulate(
     checkpoint_chunk: int | None = None,
     method: str = "rk4",
     dtype=None,
+    running: tuple[str, ...] = (),
+    running_from: int = 0,
 ) -> Solution:
     """Integrate ``model`` over the input grid with a fixed step.
 
@@ -149,21 +153,39 @@ def simulate(
       inputs: pytree of arrays on the half-step grid, leading axis 2N+1.
       dt: step [s], > 0 (a Python float: it is static).
       y0: initial state; default ``model.initial_state(params, inputs)``.
-      outputs: names of the outputs to keep (None keeps all the model returns).
+      outputs: names of the outputs to keep (None keeps all the model returns; ``()``
+        keeps none, e.g. when only ``running`` statistics are wanted).
       keep_states: also return the state trajectory.
       save_every: keep every k-th step (k divides N and the checkpoint chunk).
       checkpoint_chunk: steps per ``jax.checkpoint`` chunk (divides N), or None.
       method: "rk4" (default), "heun" or "euler".
       dtype: None, jnp.float32 or jnp.float64.
+      running: names of outputs whose running statistics are accumulated in the loop
+        carry at **every** step (independent of ``save_every``), so that metrics such as
+        RMS, DLC or a stroke extremum need no stored (N+1,) signal and, in reverse mode,
+        no stored cotangent. Returned in ``Solution.stats[name]`` as ``count``, ``mean``,
+        ``var`` (population), ``mean_square``, ``min``, ``max``; mean and variance by
+        Welford's update (Welford 1962, Technometrics 4(3); stable in float32).
+      running_from: first sample index included in the statistics (sample i is the
+        instant t0 + i*dt, i = 0 .. N; e.g. the settle time / dt), in [0, N].
 
     Returns:
       :class:`Solution` with outputs at t0 and after every ``save_every`` steps.
+
+    Loop layout (benchmarks/README.md, "proposed simulate.py changes" 1-3): the steps are
+    scanned directly when ``save_every == 1`` (no nested scan), and only two input
+    streams (mid-step and end-of-step values) are scanned; the start-of-step input is the
+    previous step's end value, carried.
     """
     check_positive("dt", dt, "s")
     check_choice("method", method, _METHODS)
     if int(save_every) != save_every or save_every < 1:
         raise ValueError(f"save_every = {save_every!r}; allowed: integer >= 1")
+    save_every = int(save_every)
     n = n_steps_of(inputs)
+    if int(running_from) != running_from or not 0 <= running_from <= n:
+        raise ValueError(f"running_from = {running_from!r}; allowed: integer in [0, N = {n}]")
+    running = tuple(running)
     params = _cast(params, dtype)
     inputs = _cast(inputs, dtype)
     if y0 is None:
@@ -182,10 +204,13 @@ def simulate(
 
     run_params = model.prepare(params) if hasattr(model, "prepare") else params
     step = _make_step(model.vector_field, run_params, dt, method)
-    u_start = jax.tree_util.tree_map(lambda a: a[0:-1:2], inputs)
-    u_half = jax.tree_util.tree_map(lambda a: a[1::2], inputs)
-    u_end = jax.tree_util.tree_map(lambda a: a[2::2], inputs)
-    t_start = t0 + dt * jnp.arange(n, dtype=dtype or jnp.result_type(float))
+    tmap = jax.tree_util.tree_map
+    u0 = tmap(lambda a: a[0], inputs)
+    u_half = tmap(lambda a: a[1::2], inputs)
+    u_end = tmap(lambda a: a[2::2], inputs)
+    fdtype = dtype or jnp.result_type(float)
+    t_start = t0 + dt * jnp.arange(n, dtype=fdtype)
+    k_next = jnp.arange(1, n + 1)  # sample index reached by each step
 
     def select(out):
         if outputs is None:
@@ -195,47 +220,94 @@ def simulate(
             raise ValueError(f"unknown outputs {missing}; the model provides {sorted(out)}")
         return {k: out[k] for k in outputs}
 
-    def record(y, u):
-        o = select(model.outputs(run_params, y, u))
+    out_first = model.outputs(run_params, y0, u0)
+    missing = [k for k in running if k not in out_first]
+    if missing:
+        raise ValueError(f"unknown running outputs {missing}; the model provides {sorted(out_first)}")
+
+    def record(y, o):
+        o = select(o)
         return (o, y) if keep_states else (o, None)
 
-    def one_step(y, xs):
-        t, a, b, c = xs
-        return step(t, y, a, b, c), None
+    def stats_update(acc, o, k):
+        if not running:
+            return acc
+        w = (k >= running_from).astype(fdtype)
+        new = {}
+        for name in running:
+            x = jnp.asarray(o[name], fdtype)
+            cnt, mean, m2, lo, hi = acc[name]
+            cnt1 = cnt + w
+            delta = x - mean
+            mean1 = mean + w * delta / jnp.maximum(cnt1, 1.0)
+            m21 = m2 + w * delta * (x - mean1)
+            on = k >= running_from
+            new[name] = (cnt1, mean1, m21, jnp.where(on, jnp.minimum(lo, x), lo),
+                         jnp.where(on, jnp.maximum(hi, x), hi))
+        return new
 
-    def saved_block(y, xs):
-        # save_every steps, then one record
-        y, _ = lax.scan(one_step, y, xs)
-        u_last = jax.tree_util.tree_map(lambda v: v[-1], xs[3])
-        return y, record(y, u_last)
+    def stats_init():
+        acc = {}
+        for name in running:
+            x = jnp.asarray(out_first[name], fdtype)
+            z = jnp.zeros_like(x)
+            acc[name] = (z, z, z, jnp.full_like(x, jnp.inf), jnp.full_like(x, -jnp.inf))
+        return stats_update(acc, out_first, jnp.asarray(0))
+
+    # carry = (y, u at the start of the step, running statistics)
+    def advance(carry, xs):
+        y, ua, acc = carry
+        t, k, uh, ub = xs
+        y = step(t, y, ua, uh, ub)
+        o = model.outputs(run_params, y, ub) if running else None
+        return (y, ub, stats_update(acc, o, k)), o
+
+    def one_step_saved(carry, xs):
+        carry, o = advance(carry, xs)
+        y, ub, _ = carry
+        return carry, record(y, o if o is not None else model.outputs(run_params, y, ub))
+
+    def saved_block(carry, xs):
+        carry, _ = lax.scan(lambda c, x: (advance(c, x)[0], None), carry, xs)
+        y, ub, _ = carry
+        return carry, record(y, model.outputs(run_params, y, ub))
 
     def reshape(tree, *shape):
-        return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), tree)
+        return tmap(lambda a: a.reshape(shape + a.shape[1:]), tree)
 
-    xs_flat = (t_start, u_start, u_half, u_end)
+    xs_flat = (t_start, k_next, u_half, u_end)
     n_save = n // save_every
-    xs = reshape(xs_flat, n_save, save_every)
+    body = one_step_saved if save_every == 1 else saved_block
+    xs = xs_flat if save_every == 1 else reshape(xs_flat, n_save, save_every)
+    carry0 = (y0, u0, stats_init())
 
     if checkpoint_chunk is None:
-        y_final, rec = lax.scan(saved_block, y0, xs)
+        carry, rec = lax.scan(body, carry0, xs)
     else:
         per_chunk = chunk // save_every
 
         @jax.checkpoint
-        def chunk_fn(y, xc):
-            return lax.scan(saved_block, y, xc)
+        def chunk_fn(c, xc):
+            return lax.scan(body, c, xc)
 
-        xs = reshape(xs_flat, n // chunk, per_chunk, save_every)
-        y_final, rec = lax.scan(chunk_fn, y0, xs)
-        rec = jax.tree_util.tree_map(lambda a: a.reshape((n_save,) + a.shape[2:]), rec)
+        shape = (n // chunk, per_chunk) if save_every == 1 else (n // chunk, per_chunk, save_every)
+        carry, rec = lax.scan(chunk_fn, carry0, reshape(xs_flat, *shape))
+        rec = tmap(lambda a: a.reshape((n_save,) + a.shape[2:]), rec)
+    y_final, _, acc = carry
 
-    u0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
-    out0, ys0 = record(y0, u0)
+    out0, ys0 = record(y0, out_first)
     prepend = lambda first, rest: jnp.concatenate([jnp.asarray(first)[None], rest], axis=0)
-    out = jax.tree_util.tree_map(prepend, out0, rec[0])
-    ys = jax.tree_util.tree_map(prepend, ys0, rec[1]) if keep_states else None
+    out = tmap(prepend, out0, rec[0])
+    ys = tmap(prepend, ys0, rec[1]) if keep_states else None
     ts = t0 + dt * save_every * jnp.arange(n_save + 1, dtype=jnp.result_type(float))
-    return Solution(ts=ts, ys=ys, out=out, y_final=y_final)
+    stats = None
+    if running:
+        stats = {}
+        for name, (cnt, mean, m2, lo, hi) in acc.items():
+            var = m2 / jnp.maximum(cnt, 1.0)
+            stats[name] = {"count": cnt, "mean": mean, "var": var,
+                           "mean_square": var + mean * mean, "min": lo, "max": hi}
+    return Solution(ts=ts, ys=ys, out=out, y_final=y_final, stats=stats)
 
 
 def best_chunk(n: int) -> int:
