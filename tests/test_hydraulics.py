@@ -40,7 +40,8 @@ def test_orifice_dp_matches_eq9_and_inverts_eq7():
     assert float(orifice_dp) == pytest.approx(rho * q * q / (2 * cd**2 * a**2), rel=1e-8)
     q_back = restriction.orifice_flow(dp, a, cd, rho, dp_eps=1e-6)
     assert float(q_back) == pytest.approx(q, rel=1e-6)
-    assert float(restriction.orifice_dp(-q, a, cd, rho, q_eps=1e-12)) == pytest.approx(-float(dp), rel=1e-9)
+    dp_neg = float(restriction.orifice_dp(-q, a, cd, rho, q_eps=1e-12))
+    assert dp_neg == pytest.approx(-float(dp), rel=1e-9)
 
 
 def test_tube_laminar_and_turbulent_limits():
@@ -164,4 +165,5 @@ def test_hps_unit_force_components():
     parts = u.gas_force(s) + u.damping_force(v) + u.friction_force(v) + u.stop_force(s, v)
     assert float(total) == pytest.approx(float(parts), rel=1e-12)
     assert float(u.damping_force(v)) > 0 and float(u.friction_force(v)) > 0
-    assert jnp.isfinite(jax.grad(lambda d: dataclasses.replace(u, tube_diameter=d).force(s, v))(6e-3))
+    g = jax.grad(lambda d: dataclasses.replace(u, tube_diameter=d).force(s, v))(6e-3)
+    assert jnp.isfinite(g)

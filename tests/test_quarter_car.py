@@ -225,7 +225,7 @@ def test_jit_vmap_invariance_and_no_retrace():
 
     p0s = jnp.array([1.3e6, 1.5e6, 1.9e6])
     amps = jnp.array([0.5, 1.0, 2.0])
-    eager = [run(a, b) for a, b in zip(p0s, amps)]
+    eager = [run(a, b) for a, b in zip(p0s, amps, strict=True)]
     jitted = jax.jit(run)
     for i in range(3):
         np.testing.assert_allclose(jitted(p0s[i], amps[i]), eager[i], rtol=1e-12, atol=1e-12)

@@ -72,4 +72,5 @@ def check_range(name: str, value, lo: float, hi: float, unit: str = "",
 
 def check_choice(name: str, value, choices) -> None:
     if value not in choices:
-        raise ValueError(f"{name} = {value!r} is not known; allowed: {', '.join(map(str, choices))}")
+        allowed = ", ".join(map(str, choices))
+        raise ValueError(f"{name} = {value!r} is not known; allowed: {allowed}")

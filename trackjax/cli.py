@@ -134,7 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_subcommands(repsub)  # seed001, seed000, halfcar
 
     cal = sub.add_parser("calibrate", help="fit a strut model to measured data, close the loop")
-    cal.add_argument("data", help="data file (native CSV, damper-dyno CSV, .lvm, or CSV + --columns)")
+    cal.add_argument("data",
+                     help="data file (native CSV, damper-dyno CSV, .lvm, or CSV + --columns)")
     cal.add_argument("--columns", default=None,
                      help="column map 'time=NAME:UNIT,displacement=NAME:UNIT,force=NAME:UNIT'")
     cal.add_argument("--format", default="auto", choices=("auto", "native", "dyno", "csv"))

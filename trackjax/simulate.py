@@ -223,7 +223,9 @@ def simulate(
     out_first = model.outputs(run_params, y0, u0)
     missing = [k for k in running if k not in out_first]
     if missing:
-        raise ValueError(f"unknown running outputs {missing}; the model provides {sorted(out_first)}")
+        raise ValueError(
+            f"unknown running outputs {missing}; the model provides {sorted(out_first)}"
+        )
 
     def record(y, o):
         o = select(o)

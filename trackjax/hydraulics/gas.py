@@ -84,4 +84,5 @@ def thermal_gas_pressure(volume, temperature, p0, v0, t0):
 
 def thermal_gas_rhs(temperature, volume, volume_rate, wall_temperature, tau, gamma=1.4):
     """dT/dt of the gas [K/s] (energy equation, Pourmovahed & Otis 1990)."""
-    return (wall_temperature - temperature) / tau - (gamma - 1.0) * temperature * volume_rate / volume
+    heat = (wall_temperature - temperature) / tau
+    return heat - (gamma - 1.0) * temperature * volume_rate / volume

@@ -54,7 +54,10 @@ __all__ = [
 
 
 def orifice_flow(dp, area, cd, rho, dp_eps=1.0):
-    """Q = Cd A sqrt(2|dp|/rho) sign(dp) [m^3/s] (seed 003 eq. 7), smooth |dp| of width dp_eps [Pa]."""
+    """Q = Cd A sqrt(2|dp|/rho) sign(dp) [m^3/s] (seed 003 eq. 7).
+
+    Smooth |dp| of width dp_eps [Pa].
+    """
     mag = jnp.sqrt(2.0 * jnp.sqrt(dp * dp + dp_eps * dp_eps) / rho)
     return cd * area * mag * jnp.tanh(dp / dp_eps)
 

@@ -166,7 +166,8 @@ def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas
     if decimate > 1:
         data = _decimate(data, decimate)
     if rig is None:
-        fo = (not record.meta.get("displacement_zero_known", True)) if fit_offset is None else fit_offset
+        zero_known = record.meta.get("displacement_zero_known", True)
+        fo = (not zero_known) if fit_offset is None else fit_offset
         rig = make_rig(model, preset, fo)
     measured = np.asarray(data.F)
     split = split_three(measured.size, n_segments, split_mode)

@@ -40,7 +40,8 @@ from jax import lax
 
 from trackjax._validate import check_nonnegative, check_positive
 
-__all__ = ["QuarterCarParams", "QuarterCarState", "QuarterCar", "static_stroke", "quarter_car_preset", "STRUT_KINDS"]
+__all__ = ["QuarterCarParams", "QuarterCarState", "QuarterCar", "static_stroke",
+           "quarter_car_preset", "STRUT_KINDS"]
 
 G = 9.81
 
