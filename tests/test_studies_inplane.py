@@ -17,7 +17,7 @@ import pytest
 from nbclient import NotebookClient
 
 from tests.conftest import SHARED_DATA
-from trackjax.studies import halfcar_validation, seed000, seed001
+from trackjax.studies import halfcar_validation, seed000, seed001, seed001_claims
 from trackjax.studies.cli_hooks import add_subcommands
 
 NB = Path(__file__).resolve().parents[1] / "notebooks" / "tracked_vehicle.ipynb"
@@ -80,13 +80,13 @@ def test_seed001_small(seed001_small, tmp_path):
     for c in seed001.CLAIMS:
         assert c.text in claims, c.key
     assert claims.count("\n| ") >= len(seed001.CLAIMS) + 1
-    for verdict_row in seed001.claims_table(res):
+    for verdict_row in seed001_claims.claims_table(res):
         assert verdict_row["full"][1] in ("reproduced", "partly", "not reproduced", "not run")
     assert "Class scan" in md_path.read_text()
     assert len(list((tmp_path / "figures" / "seed001").glob("*.png"))) == 10
     again = seed001.load_results(tmp_path / "seed001_results.json")
-    assert [r["full"] for r in seed001.claims_table(again)] == [
-        r["full"] for r in seed001.claims_table(res)]
+    assert [r["full"] for r in seed001_claims.claims_table(again)] == [
+        r["full"] for r in seed001_claims.claims_table(res)]
 
 
 def test_seed000_small(tmp_path, compile_cache):
