@@ -51,6 +51,32 @@ import baselines  # noqa: E402
 # ----------------------------------------------------------------------------- interfaces
 
 
+class SkipRow(Exception):
+    """Raised by a set-up that cannot run on this machine (e.g. not enough memory)."""
+
+
+def _mem_available_mb():
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+MEMORY_SHARE = 0.6
+"""A gradient whose XLA temp exceeds this share of MemAvailable is skipped (not run)."""
+
+
+def _check_memory(compiled):
+    temp, avail = _xla_temp_mb(compiled), _mem_available_mb()
+    if temp is not None and avail is not None and temp > MEMORY_SHARE * avail:
+        raise SkipRow(f"skipped: XLA temp {temp:.0f} MB > {MEMORY_SHARE:.0%} of the "
+                      f"{avail:.0f} MB available")
+
+
 class Prepared(NamedTuple):
     """A method made ready for one input batch: ``run()`` -> (metric (B,), state (S, B))."""
 
@@ -98,6 +124,8 @@ class Workload:
     design: tuple  # names of the design parameters of the gradient
     jax_per_seed: Callable  # dtype -> (fn(params, inputs_of_one_seed) -> (metric, state), params)
     description: str = ""
+    layouts: tuple = ()  # state layouts compared by extra rows (--layout-sizes)
+    layout_method: Callable | None = None  # (layout, "forward"|"gradient", chunk) -> Method
 
 
 # ----------------------------------------------------------------------------- quarter car
@@ -287,8 +315,254 @@ def quarter_car_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="C", spe
     )
 
 
-WORKLOADS = {"quarter_car": quarter_car_workload}
-"""name -> workload function(duration, dt, settle) (a second model adds one entry)."""
+# ----------------------------------------------------------------------------- tracked vehicle
+
+TRACKED_LAYOUTS = ("wheel arrays", "scalar leaves", "one vector")
+"""State layouts of the tracked vehicle measured against each other (jax issue 40150):
+InplaneState as it is (6 scalars + two (6,) wheel leaves: 8 leaves), every wheel variable
+a scalar leaf (18 leaves), one stacked (18,) vector (1 leaf). See :func:`_layout_model`."""
+
+
+def _layout_model(model, layout):
+    """``model`` (InplaneModel) with its state re-laid out for the scan carry.
+
+    The physics is the same function: the wrapper converts the carry to InplaneState,
+    calls the model and converts back (XLA sees the stack/slice ops; they are part of
+    what a layout costs)."""
+    if layout == "wheel arrays":
+        return model
+    import jax.numpy as jnp
+
+    from trackjax.vehicles.inplane import InplaneState
+
+    def to_carry(y):
+        if layout == "scalar leaves":
+            return (y.z, y.vz, y.theta, y.vtheta, *[y.w[i] for i in range(y.w.shape[0])],
+                    *[y.vw[i] for i in range(y.vw.shape[0])], y.span_u, y.span_v)
+        return jnp.concatenate([jnp.ravel(leaf) for leaf in y])
+
+    def from_carry(c):
+        if layout == "scalar leaves":
+            nw = (len(c) - 6) // 2
+            return InplaneState(c[0], c[1], c[2], c[3], jnp.stack(c[4:4 + nw]),
+                                jnp.stack(c[4 + nw:4 + 2 * nw]), c[-2], c[-1])
+        nw = (c.shape[0] - 6) // 2
+        return InplaneState(c[0], c[1], c[2], c[3], c[4:4 + nw], c[4 + nw:4 + 2 * nw],
+                            c[-2], c[-1])
+
+    class Relaid:
+        def prepare(self, params):
+            return model.prepare(params)
+
+        def initial_state(self, params, inputs):
+            return to_carry(model.initial_state(params, inputs))
+
+        def vector_field(self, t, y, args):
+            return to_carry(model.vector_field(t, from_carry(y), args))
+
+        def outputs(self, prep, y, u):
+            return model.outputs(prep, from_carry(y), u)
+
+    return Relaid()
+
+
+def tracked_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="E", speed=47 / 3.6,
+                     seed=0, save_every=5, dx=0.03):
+    """Seed-001 tracked vehicle (``han2017_vehicle``), ISO 8608 class E at 47 km/h, metric J.
+
+    Road as benchmarks/tracked_vehicle.py and the seed-001 study: ``profile_spectral`` (key
+    ``fold_in(PRNGKey(seed), i)``) at dx = 3 cm, filtered by the track and delayed per wheel
+    by ``inplane_inputs``. Outputs every ``save_every`` steps; J (baselines_tracked module
+    doc: D_rms, F_rms and W_rms over the criteria) over the samples after ``settle`` s. The
+    initial state (trackjax's ``initial_state`` on each road, float64) is computed once with
+    the inputs and given to the hand-written baselines; the trackjax rows solve it
+    themselves inside the timed call (so they do slightly more work).
+    """
+    import baselines_tracked as bt
+    import jax
+    import jax.numpy as jnp
+
+    from trackjax import RoadInput, simulate
+    from trackjax.road import profile_spectral
+    from trackjax.vehicles.inplane import (
+        InplaneModel,
+        inplane_inputs,
+        inplane_preset,
+        inplane_replace,
+    )
+
+    n = int(round(duration / dt))
+    k0 = int(round(settle / dt))
+    if not 0 <= k0 < n or n % save_every or k0 % save_every:
+        raise ValueError(f"settle = {settle} s, duration = {duration} s: need 0 <= settle < "
+                         f"duration and both multiples of save_every * dt")
+    base = inplane_preset("han2017_vehicle")
+    model = InplaneModel()
+    design = ("p0", "tube_diameter", "tension_pressure", "v0")
+    outputs = ("gap", "wheel_force_dyn", "span_jump")
+    consts_cache = []
+
+    def consts():
+        if not consts_cache:
+            static = jax.jit(model.prepare)(base).static
+            consts_cache.append(bt.tracked_constants(base, static))
+        return consts_cache[0]
+
+    def make_inputs(b):
+        x = np.asarray(base.stations)
+        length = speed * duration + float(x[0] - x[-1]) + 0.2
+
+        @jax.jit
+        def roads(idx):
+            def one(i):
+                key = jax.random.fold_in(jax.random.PRNGKey(seed), i)
+                z = profile_spectral(key, road_class, length, dx)
+                u = inplane_inputs(base, z, dx, speed, dt, n)
+                y0 = model.initial_state(base, u)
+                return u.q, u.qdot, jnp.concatenate([jnp.ravel(leaf) for leaf in y0])
+
+            return jax.vmap(one)(idx)
+
+        q = np.empty((b, 2 * n + 1, base.n_wheels))
+        qdot = np.empty_like(q)
+        y0 = np.empty((b, bt.N_STATE))
+        chunk = 64
+        for i in range(0, b, chunk):
+            r = roads(jnp.arange(i, min(i + chunk, b)))
+            q[i:i + chunk], qdot[i:i + chunk], y0[i:i + chunk] = (np.asarray(v) for v in r)
+        return {"q": q, "qdot": qdot, "y0": y0}
+
+    def cast(tree, dtype):
+        return jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), tree)
+
+    def objective_parts(p, inp, dtype, checkpoint_chunk, layout):
+        m = _layout_model(model, layout)
+        sol = simulate(m, p, RoadInput(inp["q"], inp["qdot"]), dt, outputs=outputs,
+                       save_every=save_every, dtype=dtype, checkpoint_chunk=checkpoint_chunk)
+        o = sol.out
+        load = model.prepare(p).static.wheel_load.astype(dtype)
+        j0 = k0 // save_every
+
+        def rms(v):
+            return jnp.sqrt(jnp.mean(v[j0:] ** 2, axis=0))
+
+        metric = (jnp.mean(rms(o["gap"])) / bt.D_REF
+                  + jnp.mean(rms(o["wheel_force_dyn"]) / (load / 3.0))
+                  + rms(o["span_jump"]) / bt.W_REF)
+        return metric, jnp.concatenate([jnp.ravel(leaf) for leaf in
+                                        jax.tree_util.tree_leaves(sol.y_final)])
+
+    def per_seed(dtype, checkpoint_chunk=None, layout="wheel arrays"):
+        dtype = jnp.float64 if np.dtype(dtype) == np.float64 else jnp.float32
+
+        def fn(p, inp):
+            return objective_parts(p, inp, dtype, checkpoint_chunk, layout)
+
+        return fn, cast(base, dtype)
+
+    def gradient(chunk, layout="wheel arrays"):
+        def setup(inputs):
+            fn, params = per_seed(jnp.float64, chunk, layout)
+            unit, track = base.suspension.unit, base.track
+            theta = jnp.asarray([float(unit.p0), float(unit.tube_diameter),
+                                 float(track.tension_pressure), float(unit.v0)])
+            placed = jax.device_put({k: inputs[k] for k in ("q", "qdot")})
+
+            def objective(th, p, inp):
+                p = inplane_replace(p, **dict(zip(design, th, strict=True)))
+                return jnp.mean(jax.vmap(fn, in_axes=(None, 0))(p, inp)[0])
+
+            t0 = time.perf_counter()
+            compiled = jax.jit(jax.grad(objective)).lower(theta, params, placed).compile()
+            compile_s = time.perf_counter() - t0
+            _check_memory(compiled)
+            fwd = jax.jit(jax.vmap(per_seed(jnp.float64, None, layout)[0], in_axes=(None, 0)))
+            fwd_temp = _xla_temp_mb(fwd.lower(params, placed).compile())
+
+            def run():
+                return np.asarray(jax.block_until_ready(compiled(theta, params, placed))), None
+
+            return Prepared(run, compile_s, _xla_temp_mb(compiled), fwd_temp)
+
+        label = "no checkpoint" if chunk is None else f"checkpoint_chunk={chunk}"
+        if layout != "wheel arrays":
+            label += f", {layout}"
+        return Method(f"trackjax-f64 grad ({label})", setup, "jax", 1e-9, None)
+
+    def layout_method(layout, kind, chunk=None):
+        if kind == "gradient":
+            return gradient(chunk, layout)
+
+        def ps(dtype, checkpoint_chunk=None):
+            return per_seed(dtype, checkpoint_chunk, layout)
+
+        return Method(f"trackjax-f64 ({layout})", _jax_forward_method(ps, np.float64), "jax",
+                      1e-6, 1e-6)
+
+    def ivp_setup(inputs):
+        c = consts()
+        return Prepared(lambda: bt.metric_solve_ivp(inputs["q"], inputs["qdot"], inputs["y0"],
+                                                    dt, save_every, k0, c))
+
+    def numpy_setup(inputs):
+        c = consts()
+        q, qdot = bt.time_major(inputs["q"]), bt.time_major(inputs["qdot"])
+        y0 = np.ascontiguousarray(inputs["y0"].T)
+        return Prepared(lambda: bt.metric_numpy_rk4(q, qdot, y0, dt, save_every, k0, c))
+
+    def numba_setup(inputs):
+        c = consts()
+        tiny = np.zeros((1, 3, base.n_wheels))
+        t0 = time.perf_counter()
+        bt.metric_numba_rk4(tiny, tiny, inputs["y0"][:1], dt, 1, 0, c)  # compiles the kernel
+        compile_s = time.perf_counter() - t0
+        q, qdot = np.ascontiguousarray(inputs["q"]), np.ascontiguousarray(inputs["qdot"])
+        y0 = np.ascontiguousarray(inputs["y0"])
+        return Prepared(lambda: bt.metric_numba_rk4(q, qdot, y0, dt, save_every, k0, c),
+                        compile_s)
+
+    # solve_ivp integrates the linearly interpolated road exactly, RK4 at dt sees it at the
+    # stage times only: a slightly different problem (see the README for the measured gap).
+    ivp_rtol = 2e-3 if duration - settle >= 1.0 else 1e-2
+    ncores = os.cpu_count() or 1
+    shard_env = (("XLA_FLAGS", f"--xla_force_host_platform_device_count={ncores}"),)
+    methods = {
+        "solve_ivp": Method("solve_ivp", ivp_setup, "solve_ivp", ivp_rtol, None,
+                            per_seed=True),
+        "numpy": Method("numpy", numpy_setup, "numpy", 1e-6, 1e-6),
+        "numba": Method("numba", numba_setup, "numba", 1e-6, 1e-6, requires="numba"),
+        "trackjax-f64": Method("trackjax-f64", _jax_forward_method(per_seed, np.float64),
+                               "jax", 1e-6, 1e-6),
+        "trackjax-f32": Method("trackjax-f32", _jax_forward_method(per_seed, np.float32),
+                               "jax", TRACKED_F32_RTOL, TRACKED_F32_RTOL),
+    }
+    for bits, dtype, tol in (("64", np.float64, 1e-6), ("32", np.float32, TRACKED_F32_RTOL)):
+        name = f"trackjax-f{bits} chunked 1024"
+        methods[name] = Method(name, _jax_forward_method(per_seed, dtype, chunk=1024), "jax",
+                               tol, tol)
+    if ncores > 1:
+        for bits, dtype, tol in (("64", np.float64, 1e-6), ("32", np.float32,
+                                                           TRACKED_F32_RTOL)):
+            name = f"trackjax-f{bits} sharded x{ncores}"
+            methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True), "jax",
+                                   tol, tol, env=shard_env)
+    return Workload(
+        name="tracked_inplane", metric="J", dt=dt, n_steps=n, make_inputs=make_inputs,
+        methods=methods, reference="numpy", gradient=gradient, design=design,
+        jax_per_seed=per_seed, layouts=TRACKED_LAYOUTS, layout_method=layout_method,
+        description=(f"in-plane tracked vehicle (han2017_vehicle: 6 stations, HPS units, "
+                     f"track), ISO 8608 class {road_class} at {speed * 3.6:.0f} km/h, "
+                     f"{duration:g} s at {1 / dt:g} Hz RK4, J = D/F/W criteria every "
+                     f"{save_every} steps after {settle:g} s"),
+    )
+
+
+TRACKED_F32_RTOL = 1e-2
+"""float32 vs float64 on J and on the final state (relative to each variable's largest
+magnitude) for the tracked vehicle (stiff pad and friction laws: see the README)."""
+
+WORKLOADS = {"quarter_car": quarter_car_workload, "tracked": tracked_workload}
+"""name -> workload function(duration, dt, settle) (``--workload``; "all" runs every one)."""
 
 # ----------------------------------------------------------------------------- worker
 
@@ -332,11 +606,19 @@ def run_row(spec):
     wl = WORKLOADS[spec["workload"]](**spec["config"])
     if spec["kind"] == "gradient":
         method = wl.gradient(spec["chunk"])
+    elif spec["kind"].startswith("layout_"):
+        method = wl.layout_method(spec["layout"], spec["kind"][len("layout_"):], spec["chunk"])
     else:
         method = wl.methods[spec["method"]]
     b = spec["B"]
     inputs = _load_inputs(spec["inputs_dir"], b, 2 * wl.n_steps + 1)
     runs, cpus = [], []
+    if not method.per_seed:
+        try:
+            prep = method.setup(inputs)
+        except SkipRow as exc:
+            return {"error": str(exc)}
+        del inputs
     if method.per_seed:
         preps = [method.setup({k: v[i:i + 1] for k, v in inputs.items()}) for i in range(b)]
         prep = preps[0]
@@ -351,8 +633,6 @@ def run_row(spec):
         metric = np.concatenate([o[0] for o in outs])
         state = np.concatenate([o[1] for o in outs], axis=1)
     else:
-        prep = method.setup(inputs)
-        del inputs
         reset = _reset_peak()
         rss0 = _status_mb("VmRSS")
         metric, state = prep.run()  # warm-up
@@ -411,11 +691,16 @@ def measure(a):
     unknown = [m for m in names if m not in wl.methods]
     if unknown:
         raise SystemExit(f"unknown methods {unknown}; allowed: {list(wl.methods)}")
-    b_max = max([*a.sizes, *a.grad_sizes, a.curve_seeds if a.curve else 0, a.ivp_seeds])
+    a = _resolve_defaults(a, wl)
+    skipped = _sizes_too_big(a, wl)
+    b_max = max([*a.sizes, *a.grad_sizes, *(a.layout_sizes if wl.layouts else ()),
+                 a.curve_seeds if a.curve else 0, a.ivp_seeds])
     record = {"workload": wl.name, "description": wl.description, "config": config,
               "n_steps": wl.n_steps, "command": " ".join([Path(sys.executable).name,
                                                           *sys.argv]),
-              "machine": machine_info(), "rows": [], "grad_rows": [], "curve": []}
+              "machine": machine_info(), "rows": [], "grad_rows": [], "curve": [],
+              "metric": wl.metric, "design": list(wl.design), "layout_rows": [],
+              "skipped_sizes": skipped}
     tmp = tempfile.mkdtemp(prefix="trackjax_bench_")
     t0 = time.perf_counter()
     inputs = wl.make_inputs(b_max)
@@ -427,12 +712,13 @@ def measure(a):
           f"{record['inputs_s']:.1f} s -> {tmp}", flush=True)
     tag = iter(range(10**6))
 
-    def row(kind, method, b, cfg, chunk=None, repeats=a.repeats):
+    def row(kind, method, b, cfg, chunk=None, repeats=a.repeats, layout=None):
         spec = {"workload": a.workload, "config": cfg, "kind": kind, "method": method.name,
                 "B": b, "repeats": repeats, "inputs_dir": tmp, "chunk": chunk,
-                "tag": next(tag)}
+                "tag": next(tag), "layout": layout}
         res = {"method": method.name, "family": method.family, "B": b, "kind": kind,
                "chunk": chunk, "duration": cfg["duration"], "rtol": method.rtol,
+               "layout": layout,
                "state_rtol": method.state_rtol, "per_seed": method.per_seed}
         skip = _available(method)
         if skip:
@@ -464,6 +750,13 @@ def measure(a):
     for b in a.grad_sizes:
         for chunk in (None, _best_chunk(wl.n_steps)):
             record["grad_rows"].append(row("gradient", wl.gradient(chunk), b, config, chunk))
+    for b in (a.layout_sizes if wl.layouts else ()):
+        for lay in wl.layouts:
+            chunk = _best_chunk(wl.n_steps)
+            for kind in ("forward", "gradient"):
+                m = wl.layout_method(lay, kind, chunk)
+                record["layout_rows"].append(row("layout_" + kind, m, b, config, chunk,
+                                                 layout=lay))
     if a.curve:
         for d in a.curve_durations:
             # same settling fraction as the main run (DLC only; memory does not depend on it)
@@ -476,10 +769,52 @@ def measure(a):
                                        row("gradient", wl.gradient(chunk), a.curve_seeds, cfg,
                                            chunk, repeats=1))
                 record["curve"][-1]["n_steps"] = n
-    if a.sharding_check:
+    if a.sharding_check and wl.name == "quarter_car":  # the tracked rows are checked row by row
         record["sharding"] = _sharding_check(a)
     record["inputs_dir"] = tmp
     return record
+
+
+WORKLOAD_DEFAULTS = {
+    # the tracked gradient without checkpointing stores every RK4 stage of 6 HPS units:
+    # ~40 GB at B = 1024 x 10 s, so its memory curve runs at B = 64
+    "tracked": {"curve_seeds": 64},
+}
+"""Per-workload defaults of options left unset on the command line."""
+
+
+def _resolve_defaults(a, wl):
+    a = argparse.Namespace(**vars(a))
+    for key, val in WORKLOAD_DEFAULTS.get(a.workload, {}).items():
+        if getattr(a, key) is None:
+            setattr(a, key, val)
+    if a.curve_seeds is None:
+        a.curve_seeds = 1024
+    return a
+
+
+INPUT_MEMORY_FACTOR = 4.0
+"""Sizes whose inputs times this (the worker's copy, device copies, strided views) exceed
+MemAvailable are dropped from every row (reported as skipped sizes)."""
+
+
+def _sizes_too_big(a, wl):
+    """Drop the B values whose inputs cannot fit in memory; returns the dropped ones."""
+    avail = _mem_available_mb()
+    if avail is None:
+        return []
+    per_seed = sum(v.nbytes for v in wl.make_inputs(1).values()) / 2**20
+    limit = avail / (INPUT_MEMORY_FACTOR * per_seed)
+    dropped = sorted({b for b in [*a.sizes, *a.grad_sizes] if b > limit})
+    if dropped:
+        print(f"skipping B = {dropped}: inputs {per_seed:.1f} MB/seed x {INPUT_MEMORY_FACTOR:g} "
+              f"> {avail:.0f} MB available", flush=True)
+        a.sizes = [b for b in a.sizes if b <= limit]
+        a.grad_sizes = [b for b in a.grad_sizes if b <= limit]
+        if a.curve and a.curve_seeds > limit:
+            a.curve = False
+    return [{"B": b, "reason": f"inputs {per_seed:.1f} MB/seed x {INPUT_MEMORY_FACTOR:g} > "
+             f"{avail:.0f} MB available"} for b in dropped]
 
 
 def _mb(x):
@@ -510,7 +845,7 @@ def _sharding_check(a):
 
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--workload", default="quarter_car", choices=sorted(WORKLOADS))
+    ap.add_argument("--workload", default="quarter_car", choices=[*sorted(WORKLOADS), "all"])
     ap.add_argument("--quick", action="store_true",
                     help="tiny run for the smoke test: B=2, 0.2 s, settle 0.05 s")
     ap.add_argument("--sizes", type=_ints, default=[1, 64, 1024, 8192])
@@ -521,7 +856,10 @@ def parse_args(argv=None):
     ap.add_argument("--settle", type=float, default=1.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ivp-seeds", type=int, default=3)
-    ap.add_argument("--curve-seeds", type=int, default=1024)
+    ap.add_argument("--curve-seeds", type=int, default=None,
+                    help="B of the memory curve (default 1024; tracked: 64)")
+    ap.add_argument("--layout-sizes", type=_ints, default=[64],
+                    help="B of the state-layout rows (tracked vehicle; '' for none)")
     ap.add_argument("--curve-durations", type=_floats, default=[0.5, 1.0, 2.0, 5.0, 10.0])
     ap.add_argument("--no-curve", dest="curve", action="store_false")
     ap.add_argument("--no-sharding-check", dest="sharding_check", action="store_false")
@@ -536,6 +874,7 @@ def parse_args(argv=None):
     if a.quick:
         a.sizes, a.grad_sizes, a.duration, a.settle = [2], [2], 0.2, 0.05
         a.ivp_seeds, a.curve_seeds, a.curve_durations = 1, 2, [0.2]
+        a.layout_sizes = [2]
     return a
 
 
@@ -557,8 +896,11 @@ def main(argv=None):
     jax.config.update("jax_enable_x64", True)
     from report import check_and_report
 
-    record = measure(a)
-    return check_and_report(record, a.out_dir, update_readme=a.update_readme)
+    rc = 0
+    for name in (sorted(WORKLOADS) if a.workload == "all" else [a.workload]):
+        record = measure(argparse.Namespace(**dict(vars(a), workload=name)))
+        rc |= check_and_report(record, a.out_dir, update_readme=a.update_readme)
+    return rc
 
 
 if __name__ == "__main__":

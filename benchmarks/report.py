@@ -111,7 +111,7 @@ def _check(record):
         if out is not None:
             grads.setdefault(r["B"], {})[r["chunk"]] = out[0]
             r["grad"] = out[0].tolist()
-        else:
+        elif not r.get("error", "").startswith("skipped"):
             all_ok = False
     for b, g in grads.items():
         if len(g) == 2:
@@ -123,11 +123,43 @@ def _check(record):
                     r["dev"], r["ok"] = dev, dev <= r["rtol"]
                     all_ok &= r["ok"]
     for r in record["curve"]:
-        all_ok &= "error" not in r
+        all_ok &= "error" not in r or r["error"].startswith("skipped")
+    all_ok &= _check_layouts(record, refs, grads)
     sh = record.get("sharding")
     if sh is not None:
         all_ok &= bool(sh.get("ok"))
     return all_ok
+
+
+def _check_layouts(record, refs, grads):
+    """State-layout rows: forward against the reference at the same B (metric and final
+    state), gradient against the checkpointed gradient of the standard rows (or of the
+    first layout) at the same B."""
+    ok = True
+    first = {}
+    for r in record.get("layout_rows", []):
+        out = _load(r)
+        if out is None:
+            r["ok"] = r.get("error", "").startswith("skipped")
+            ok &= r["ok"]
+            continue
+        if r["kind"] == "layout_forward":
+            ref = refs.get(r["B"])
+            if ref is None:
+                r["ok"] = None
+                continue
+            r["reference"] = ref["method"]
+            r["dev"], r["state_dev"] = _dev(out, _load(ref))
+            r["ok"] = _within(r)
+        else:
+            r["grad"] = out[0].tolist()
+            ref = next((v for k, v in grads.get(r["B"], {}).items() if k is not None), None)
+            if ref is None:
+                ref = first.setdefault(r["B"], out[0])
+            r["dev"] = float(np.max(np.abs(out[0] - ref)) / np.max(np.abs(ref)))
+            r["ok"] = r["dev"] <= r["rtol"]
+        ok &= bool(r["ok"])
+    return ok
 
 
 # ----------------------------------------------------------------------------- ratios
@@ -181,9 +213,9 @@ def _ratio(x):
     return _f(x, "{:.3g}×")
 
 
-def _forward_table(rows):
+def _forward_table(rows, metric="DLC"):
     head = ("| method | B | compile s | run s | cpu s | seed-steps/s | × numba | × numpy | "
-            "× solve_ivp | peak MB | XLA temp MB | max DLC rel. dev. | max state dev. |\n"
+            f"× solve_ivp | peak MB | XLA temp MB | max {metric} rel. dev. | max state dev. |\n"
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
     lines = []
     for r in sorted(rows, key=lambda r: (r["B"], _order(r["method"]))):
@@ -209,7 +241,8 @@ def _order(name):
 
 
 def _grad_table(record, fwd_rows):
-    head = ("| gradient of mean DLC | B | compile s | run s | cpu s | grad / forward | "
+    head = (f"| gradient of mean {record.get('metric', 'DLC')} | B | compile s | run s | "
+            "cpu s | grad / forward | "
             "grad / forward (cpu) | peak MB | XLA temp MB | XLA temp − forward MB | "
             "ckpt vs plain rel. dev. |\n"
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
@@ -248,6 +281,8 @@ def _curve_table(record):
 
 
 def _targets(record, rows):
+    if record["workload"] == "tracked_inplane":
+        return _targets_tracked(record, rows)
     out = []
 
     def speed(method, b, goal, label):
@@ -304,6 +339,54 @@ def _targets(record, rows):
     return out
 
 
+def _targets_tracked(record, rows):
+    """Issue 7 targets for the tracked vehicle (same run, ratios at the same B)."""
+    out = []
+    b = 1024
+    t_n, t_m = _time_of(rows, "numba", b), _time_of(rows, "trackjax-f64", b)
+    if t_n and t_m:
+        c_n, c_m = _time_of(rows, "numba", b, "cpu_s"), _time_of(rows, "trackjax-f64", b, "cpu_s")
+        out.append((f"trackjax-f64 ≥ 1× numba parallel at B={b}",
+                    f"{t_n / t_m:.2f}× (cpu-time ratio {c_n / c_m:.2f}×)", t_n / t_m >= 1.0))
+    for r in rows:
+        if r["B"] == b and r["method"] != "trackjax-f64" and r["method"].startswith("trackjax") \
+                and "run_s" in r and t_n:
+            out.append((f"(extra) {r['method']} ≥ 1× numba at B={b}",
+                        f"{t_n / r['run_s']:.2f}×", t_n / r["run_s"] >= 1.0))
+    ivp = record.get("ivp")
+    if ivp and "run_s" in ivp:
+        best = [r for r in rows if r["method"] == "trackjax-f64" and "run_s" in r]
+        if best:
+            r = max(best, key=lambda r: r["B"])
+            ratio = r["seed_steps_per_s"] / (record["n_steps"] / ivp["run_s"])
+            out.append((f"trackjax-f64 throughput ≥ 1000× per-seed solve_ivp (B={r['B']})",
+                        f"{ratio:.0f}×", ratio >= 1000))
+    grads = [g for g in record["grad_rows"] if "run_s" in g]
+    ck_all = [g for g in grads if g["chunk"] is not None]
+    if ck_all:
+        worst = max(g["compile_s"] for g in grads)
+        out.append(("compile time of the tracked-vehicle gradient ≤ 10 s (slowest grad row)",
+                    f"{worst:.1f} s", worst <= 10.0))
+        g = max(ck_all, key=lambda g: g["B"])
+        fwd = _time_of(rows, "trackjax-f64", g["B"])
+        if fwd:
+            cpu = g["cpu_s"] / _time_of(rows, "trackjax-f64", g["B"], "cpu_s")
+            out.append((f"checkpointed gradient (4 design parameters) ≤ 3× forward "
+                        f"(B={g['B']})", f"{g['run_s'] / fwd:.2f}× (cpu-time ratio "
+                        f"{cpu:.2f}×)", g["run_s"] / fwd <= 3.0))
+        plain = {p["B"]: p for p in grads if p["chunk"] is None}
+        both = [c for c in ck_all if c["B"] in plain]
+        if both:
+            c = max(both, key=lambda c: c["B"])
+            p = plain[c["B"]]
+            share = c["xla_temp_mb"] / p["xla_temp_mb"]
+            out.append((f"checkpointed gradient memory ≤ 2 % of plain, XLA temp (B={c['B']}, "
+                        f"N={record['n_steps']}; largest B where the plain gradient fits)",
+                        f"{100 * share:.1f} % ({c['xla_temp_mb']:.0f} / {p['xla_temp_mb']:.0f} "
+                        "MB)", share <= 0.02))
+    return out
+
+
 def _targets_table(targets):
     lines = ["| target | measured | met |", "|---|---:|:---:|"]
     lines += [f"| {t} | {v} | {'met' if ok else '**missed**'} |" for t, v, ok in targets]
@@ -326,9 +409,33 @@ def _machine_md(record):
             f"{record['inputs_s']:.1f} s\n")
 
 
+def _layout_table(record):
+    """Forward and checkpointed gradient per state layout (same physics, same B)."""
+    head = ("| state layout | B | carry leaves | forward compile s | forward run s | "
+            "grad compile s | grad run s | grad / forward | max dev. |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n")
+    leaves = {"wheel arrays": 8, "scalar leaves": 18, "one vector": 1}
+    by = {}
+    for r in record["layout_rows"]:
+        by.setdefault((r["B"], r["layout"]), {})[r["kind"]] = r
+    lines = []
+    for (b, lay), d in by.items():
+        f, g = d.get("layout_forward", {}), d.get("layout_gradient", {})
+        ratio = g["run_s"] / f["run_s"] if "run_s" in g and "run_s" in f else None
+        dev = max([x.get("dev") or 0.0 for x in (f, g)])
+        err = "; ".join(x["error"] for x in (f, g) if x.get("error"))
+        lines.append(f"| {lay} | {b} | {leaves.get(lay, '?')} | "
+                     f"{_f(f.get('compile_s'), '{:.2f}')} | {_f(f.get('run_s'), '{:.4g}')} | "
+                     f"{_f(g.get('compile_s'), '{:.2f}')} | {_f(g.get('run_s'), '{:.4g}')} | "
+                     f"{_ratio(ratio)} | {dev:.1e}{(' ' + err) if err else ''} |")
+    return head + "\n".join(lines) + "\n"
+
+
 def _markdown(record, rows, targets):
+    metric = record.get("metric", "DLC")
+    design = ", ".join(record.get("design", ("p0", "a13", "a12", "v0")))
     parts = ["### Machine and command\n", _machine_md(record),
-             "\n### Forward: DLC per seed\n\n", _forward_table(rows),
+             f"\n### Forward: {metric} per seed\n\n", _forward_table(rows, metric),
              "\n† solve_ivp: median time of one seed (each of the first seeds timed once) × B; "
              "B > 1 is extrapolated, not run.\n"
              "Ratios are speed-ups: time of the baseline at the same B / time of the row "
@@ -337,8 +444,14 @@ def _markdown(record, rows, targets):
              "before them (inputs already set up). Deviations: from the reference (numpy RK4) "
              "at the same B; state: final state, relative to each variable's largest "
              "magnitude.\n",
-             "\n### Reverse mode: gradient of the mean DLC w.r.t. (p0, a13, a12, v0)\n\n",
+             f"\n### Reverse mode: gradient of the mean {metric} w.r.t. ({design})\n\n",
              _grad_table(record, rows)]
+    if record.get("skipped_sizes"):
+        parts += ["\nSizes not run on this machine: " + "; ".join(
+            f"B = {s['B']} ({s['reason']})" for s in record["skipped_sizes"]) + ".\n"]
+    if record.get("layout_rows"):
+        parts += ["\n### State layout of the scan carry (jax issue 40150)\n\n",
+                  _layout_table(record)]
     if record["curve"]:
         b = record["curve"][0]["B"]
         parts += [f"\n### Gradient memory vs duration (B = {b})\n\n", _curve_table(record)]
