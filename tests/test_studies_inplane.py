@@ -75,11 +75,12 @@ def test_seed001_small(seed001_small, tmp_path):
     p = seed001.inplane_preset(seed001.PRESET)
     weight = float((p.sprung_mass + 12 * p.unsprung_mass) * p.gravity)
     assert 2 * sum(res["static_wheel_load_N"]) == pytest.approx(weight, rel=1e-9)
-    md_path, claims_path = seed001.write(res, tmp_path)
+    md_path, claims_path, kin_path = seed001.write(res, tmp_path)
+    assert "| -14 |" in kin_path.read_text()  # the static arm angle row of the table
     claims = claims_path.read_text()
-    for c in seed001.CLAIMS:
+    for c in seed001_claims.CLAIMS:
         assert c.text in claims, c.key
-    assert claims.count("\n| ") >= len(seed001.CLAIMS) + 1
+    assert claims.count("\n| ") >= len(seed001_claims.CLAIMS) + 1
     for verdict_row in seed001_claims.claims_table(res):
         assert verdict_row["full"][1] in ("reproduced", "partly", "not reproduced", "not run")
     assert "Class scan" in md_path.read_text()
