@@ -1,0 +1,380 @@
+"""Objectives: weighted comfort and safety terms, one-third constraints, road seeds and speeds.
+
+A Problem is a model, a Design (optimize/design.py), a list of operating conditions
+(ISO 8608 road class, speed, weight w_k) and S road seeds per condition. The roads are drawn
+once, when the Problem is built, and reused for every design (common random numbers), so
+the difference between two designs and the gradient carry no road-sampling noise of their
+own. Per condition k and seed s one simulation gives the metrics m_j(x; k, s) (tables
+below); the objective is
+
+    J(x) = sum_k w_k sum_j alpha_j  mbar_kj(x) / mbar_kj(x_base)
+         + rho sum_k w_k sum_{j in C} max(0, mbar_kj(x) / L_j - 1)^2,
+
+    mbar_kj = (1/S) sum_s m_j(x; k, s)   (Monte Carlo expectation over road seeds),
+
+with sum_k w_k = 1. Comfort and safety terms are normalised by their value at the baseline
+design, so J(x_base) = sum_j alpha_j when no constraint is violated and the weights
+alpha_j read as "relative importance per relative change". Constraints C are
+``mbar_kj <= L_j`` on the seed mean at every condition; they enter as a smooth exterior
+(quadratic) penalty: C1 everywhere, zero where the constraint holds, with weight rho
+(``penalty``, default 100: a violation of 10 % costs rho/100 = 1, i.e. as much as the whole
+baseline objective). The seed-001 "one third" criteria are the ratio metrics
+``*_ratio = RMS / (limit / 3)``, so their constraint is L = 1.
+
+Guard (no NaN ever written; a design that drives a gas volume to zero is rejected): every
+evaluation also returns ``gas_frac_min``, the smallest gas volume over time, wheels,
+seeds and conditions as a fraction of its volume at the reference state, and ``valid``:
+all metrics finite, gas_frac_min >= GAS_FRAC_MIN and (in-plane) hull peak acceleration
+below DIVERGED_ACC. An invalid design gets the objective INVALID_J (finite, far above any
+valid value) so that a line search backs off from it; the runner rejects it with a message.
+
+Quarter-car metrics (seed 003 Seed003Strut; per run, after ``settle`` s):
+  dlc (seed 003 eq. 18), dlc_ratio = 3 dlc (the one-third criterion F_rms < F_s/3),
+  body_acc_rms [m/s^2], body_acc_wk_rms (ISO 2631-1 Wk) [m/s^2], absorbed_power [W],
+  stroke_rms [m] (about static), stroke_ratio = stroke_rms / (s_gas / 3) with s_gas = V0/A3
+  the compression at which the gas volume vanishes (the strut's usable stroke).
+In-plane tracked-vehicle metrics (seed 001 Table 1, worst of the road wheels, as
+trackjax/studies/seed001.py ``per_seed``):
+  D_rms [m] track-wheel gap, D_ratio = D_rms / (58 mm / 3); F_rms [N] dynamic wheel force of
+  the wheel with the largest F_ratio = F_rms / (static load / 3); S_rms [m], S_ratio =
+  S_rms / (200 mm / 3); W_rms [m] track jumping, W_ratio = W_rms / (50 mm / 3);
+  hull_acc_rms, driver_wk_rms [m/s^2], driver_ap [W] (driver station).
+``max`` over wheels is differentiable almost everywhere (the gradient is the worst wheel's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from optimize.design import Design
+from trackjax.metrics import (
+    DESIGN_STROKE_M,
+    GROUSER_HEIGHT_M,
+    absorbed_power,
+    dlc,
+    rms,
+    wk_weighted_rms,
+)
+from trackjax.road import ISO8608_GQ0, profile_filtered_noise, wheel_inputs
+from trackjax.simulate import simulate
+from trackjax.vehicles.quarter_car import QuarterCar, quarter_car_preset
+
+__all__ = ["Condition", "SimConfig", "Problem", "QC_METRICS", "INPLANE_METRICS",
+           "GAS_FRAC_MIN", "INVALID_J", "chunk_for"]
+
+GAS_FRAC_MIN = 0.05  # smallest admissible gas volume / reference volume [-]
+INVALID_J = 1.0e6  # objective of a rejected (invalid) design [-]
+DIVERGED_ACC = 1000.0  # hull peak acceleration of a diverged in-plane run [m/s^2]
+ENGAGE_LENGTH_M = 0.05  # track-sprocket engagement length (trackjax.studies.seed001)
+QC_METRICS = ("dlc", "dlc_ratio", "body_acc_rms", "body_acc_wk_rms", "absorbed_power",
+              "stroke_rms", "stroke_ratio", "gas_frac_min")
+INPLANE_METRICS = ("D_rms", "D_ratio", "F_rms", "F_ratio", "S_rms", "S_ratio", "W_rms",
+                   "W_ratio", "hull_acc_rms", "driver_wk_rms", "driver_ap", "gas_frac_min",
+                   "peak_acc")
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """Operating condition: ISO 8608 road class, speed [km/h], weight (> 0, normalised)."""
+
+    road_class: str
+    speed_kmh: float
+    weight: float = 1.0
+
+    def validate(self):
+        if self.road_class not in ISO8608_GQ0:
+            raise ValueError(f"road_class = {self.road_class!r}; allowed: "
+                             f"{', '.join(ISO8608_GQ0)}")
+        if not (math.isfinite(self.speed_kmh) and 0 < self.speed_kmh <= 200):
+            raise ValueError(f"speed_kmh = {self.speed_kmh!r}; allowed: (0, 200] km/h")
+        if not (math.isfinite(self.weight) and self.weight > 0):
+            raise ValueError(f"condition weight = {self.weight!r}; allowed: finite > 0")
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Simulation size: n_seeds road seeds, duration [s], settle [s] discarded, dt [s],
+    save_every (in-plane output decimation), dx road sample step [m] (in-plane), seed;
+    checkpoint: two-level checkpointing of the time loop in reverse mode (chunk about
+    sqrt(N), simulate's ``checkpoint_chunk``); off stores every step (faster for the small
+    quarter car, whose tape is a few tens of MB)."""
+
+    n_seeds: int = 8
+    duration: float = 10.0
+    settle: float = 2.0
+    dt: float = 2e-3
+    save_every: int = 1
+    dx: float = 0.03
+    seed: int = 0
+    checkpoint: bool = True
+
+    def validate(self):
+        if int(self.n_seeds) != self.n_seeds or self.n_seeds < 1:
+            raise ValueError(f"n_seeds = {self.n_seeds!r}; allowed: integer >= 1")
+        if not 0 <= self.settle < self.duration:
+            raise ValueError(f"settle = {self.settle} s; allowed: [0, duration = "
+                             f"{self.duration}) s")
+        if not 0 < self.dt <= 0.01:
+            raise ValueError(f"dt = {self.dt!r} s; allowed: (0, 0.01] s")
+        if self.n_steps % self.save_every:
+            raise ValueError(f"save_every = {self.save_every} must divide N = {self.n_steps}")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    @property
+    def k0(self) -> int:
+        return int(round(self.settle / (self.dt * self.save_every)))
+
+
+def chunk_for(n: int, save_every: int) -> int:
+    """Checkpoint chunk: the divisor of n that is a multiple of save_every closest to sqrt(n)."""
+    cands = [c for c in range(save_every, n + 1, save_every) if n % c == 0]
+    return min(cands, key=lambda c: abs(math.log(c / math.sqrt(n))))
+
+
+# ----------------------------------------------------------------------------- per run
+_QC = QuarterCar()
+
+
+def _qc_run(params, u, sim: SimConfig):
+    chunk = chunk_for(sim.n_steps, 1) if sim.checkpoint else None
+    o = simulate(_QC, params, u, sim.dt, outputs=("tire_force", "body_acc", "stroke"),
+                 checkpoint_chunk=chunk).out
+    k0 = int(round(sim.settle / sim.dt))
+    st = params.strut
+    acc = o["body_acc"][k0:]
+    s = o["stroke"][k0:]
+    s_gas = st.v0 / st.a3 if hasattr(st, "a3") else st.v0 / st.a2
+    d = dlc(o["tire_force"][k0:], params.static_load())
+    s_rms = rms(s - o["stroke"][0])
+    return {
+        "dlc": d, "dlc_ratio": 3.0 * d, "body_acc_rms": rms(acc),
+        "body_acc_wk_rms": wk_weighted_rms(acc, sim.dt),
+        "absorbed_power": absorbed_power(acc, sim.dt),
+        "stroke_rms": s_rms, "stroke_ratio": s_rms / (s_gas / 3.0),
+        "gas_frac_min": 1.0 - jnp.max(o["stroke"]) / s_gas,
+    }
+
+
+def _inplane_run(params, u, sim: SimConfig):
+    from trackjax.vehicles.inplane import InplaneModel
+
+    model = InplaneModel()
+    load = model.prepare(params).static.wheel_load
+    chunk = chunk_for(sim.n_steps, sim.save_every) if sim.checkpoint else None
+    o = simulate(model, params, u, sim.dt, save_every=sim.save_every, checkpoint_chunk=chunk,
+                 outputs=("gap", "wheel_force_dyn", "stroke", "stroke_dyn", "span_jump",
+                          "hull_acc", "driver_acc")).out
+    k0, h = sim.k0, sim.dt * sim.save_every
+
+    def rms0(x):
+        return jnp.sqrt(jnp.mean(x[k0:] ** 2, axis=0))
+
+    gap, force, stroke = rms0(o["gap"]), rms0(o["wheel_force_dyn"]), rms0(o["stroke_dyn"])
+    ratio = force / (load / 3.0)
+    worst = jnp.argmax(ratio)
+    unit = params.suspension.unit
+    w = rms0(o["span_jump"])
+    d_rms, s_rms = jnp.max(gap), jnp.max(stroke)
+    return {
+        "D_rms": d_rms, "D_ratio": d_rms / (GROUSER_HEIGHT_M / 3.0),
+        "F_rms": force[worst], "F_ratio": jnp.max(ratio),
+        "S_rms": s_rms, "S_ratio": s_rms / (DESIGN_STROKE_M / 3.0),
+        "W_rms": w, "W_ratio": w / (ENGAGE_LENGTH_M / 3.0),
+        "hull_acc_rms": rms0(o["hull_acc"]),
+        "driver_wk_rms": wk_weighted_rms(o["driver_acc"], h, k0),
+        "driver_ap": absorbed_power(o["driver_acc"], h, k0),
+        "gas_frac_min": jnp.min(1.0 - unit.area * jnp.max(o["stroke"], axis=0) / unit.v0),
+        "peak_acc": jnp.max(jnp.abs(o["hull_acc"])),
+    }
+
+
+# ----------------------------------------------------------------------------- compiled
+@functools.lru_cache(maxsize=16)
+def _compiled(design: Design, model: str, sim: SimConfig, names: tuple):
+    """(metrics_fn, value_fn) for a problem structure; data (roads, weights) are arguments,
+    so problems that differ only in roads, speeds or weights share one compiled program."""
+    run = _qc_run if model == "quarter_car" else _inplane_run
+    i_gas = names.index("gas_frac_min")
+
+    def metrics(u, base, inputs):
+        p = design.apply(base, design.x_of_u(u))
+        m = jax.vmap(lambda uu: run(p, uu, sim))(inputs)  # leaves (K*S,)
+        return jnp.stack([m[k] for k in names], axis=-1)  # (K*S, M)
+
+    def value(u, base, data):
+        m = metrics(u, base, data["inputs"])
+        k = data["cond_w"].shape[0]
+        mbar = m.reshape(k, -1, m.shape[-1]).mean(axis=1)  # (K, M)
+        terms = jnp.sum(data["cond_w"][:, None] * data["alpha"] * mbar / data["ref"])
+        g = mbar / data["limit"] - 1.0
+        viol = jnp.where(data["cmask"] > 0, jnp.maximum(g, 0.0), 0.0)
+        pen = data["rho"] * jnp.sum(data["cond_w"][:, None] * viol ** 2)
+        j = terms + pen
+        gas = jnp.min(m[:, i_gas])
+        valid = jnp.all(jnp.isfinite(m)) & (gas >= GAS_FRAC_MIN)
+        if "peak_acc" in names:
+            valid = valid & (jnp.max(m[:, names.index("peak_acc")]) < DIVERGED_ACC)
+        j = jnp.where(valid, j, INVALID_J)
+        cons = jnp.max(jnp.where(data["cmask"] > 0, mbar / data["limit"], -jnp.inf), axis=0)
+        aux = {"terms": terms, "penalty": pen, "gas_frac_min": gas, "valid": valid,
+               "mbar": mbar, "constraint_ratio": cons}
+        return j, aux
+
+    return jax.jit(metrics), value
+
+
+class Problem:
+    """Objective over road seeds and conditions (see module doc).
+
+    model: "quarter_car" or "inplane"; base: parameter pytree; design: Design;
+    conditions: Conditions; sim: SimConfig; terms: {metric: alpha}; constraints:
+    {metric: limit}; penalty: rho.
+    """
+
+    def __init__(self, model, base, design: Design, conditions, sim: SimConfig, terms: dict,
+                 constraints: dict | None = None, penalty: float = 100.0, inputs=None):
+        self.model, self.base, self.design = model, base, design.validate()
+        self.conditions = tuple(c.validate() for c in conditions)
+        self.sim = sim.validate()
+        self.names = QC_METRICS if model == "quarter_car" else INPLANE_METRICS
+        constraints = dict(constraints or {})
+        for k, v in list(terms.items()) + list(constraints.items()):
+            if k not in self.names:
+                raise ValueError(f"metric {k!r}; allowed for {model}: {', '.join(self.names)}")
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"weight / limit of {k!r} = {v!r}; allowed: finite > 0")
+        if not terms:
+            raise ValueError("objective terms: at least one metric with a weight")
+        if not (math.isfinite(penalty) and penalty >= 0):
+            raise ValueError(f"penalty = {penalty!r}; allowed: finite >= 0")
+        self.terms, self.constraints, self.penalty = dict(terms), constraints, float(penalty)
+        self._metrics, self._value = _compiled(self.design, model, self.sim, self.names)
+        w = np.array([c.weight for c in self.conditions])
+        idx = {k: i for i, k in enumerate(self.names)}
+        alpha = np.zeros(len(self.names))
+        limit = np.ones(len(self.names))
+        cmask = np.zeros(len(self.names))
+        for k, a in self.terms.items():
+            alpha[idx[k]] = a
+        for k, lim in constraints.items():
+            limit[idx[k]], cmask[idx[k]] = lim, 1.0
+        self.inputs = inputs if inputs is not None else self._roads()
+        self.data = {"inputs": self.inputs, "cond_w": jnp.asarray(w / w.sum()),
+                     "alpha": jnp.asarray(alpha), "limit": jnp.asarray(limit),
+                     "cmask": jnp.asarray(cmask), "rho": jnp.asarray(self.penalty),
+                     "ref": jnp.ones((len(self.conditions), len(self.names)))}
+        base_m = self.metric_means(design.u0())
+        if not np.all(np.isfinite(base_m)):
+            raise FloatingPointError("the baseline design gives non-finite metrics")
+        ref = np.where(np.abs(base_m) > 0, base_m, 1.0)
+        self.data["ref"] = jnp.asarray(ref)
+        self.baseline_metrics = base_m
+
+    @property
+    def sims_per_eval(self) -> int:
+        return len(self.conditions) * self.sim.n_seeds
+
+    # roads ---------------------------------------------------------------------------
+    def _roads(self):
+        sim, n = self.sim, self.sim.n_steps
+        if self.model == "quarter_car":
+            keys = jax.random.split(jax.random.PRNGKey(sim.seed), sim.n_seeds)
+            qs, qds = [], []
+            for c in self.conditions:
+                v = c.speed_kmh / 3.6
+                dx = 0.5 * v * sim.dt  # one sample per half step: no interpolation error
+
+                def one(k, cls=c.road_class, v=v, dx=dx):
+                    z = profile_filtered_noise(k, cls, v, v * sim.duration + dx, dx)
+                    return wheel_inputs(z, dx, v, sim.dt, n)
+
+                u = jax.jit(jax.vmap(one))(keys)
+                qs.append(u.q)
+                qds.append(u.qdot)
+            return type(u)(jnp.concatenate(qs), jnp.concatenate(qds))
+        from trackjax.studies import seed001
+
+        cfg = self.seed001_config()
+        length = seed001.road_length(cfg, self.base)
+        prof = {}
+        qs, qds = [], []
+        for c in self.conditions:
+            road = f"iso:{c.road_class}"
+            if road not in prof:
+                prof[road] = seed001.road_profiles(road, cfg, length)
+            u = seed001.road_inputs(self.base, prof[road], cfg, c.speed_kmh)
+            qs.append(u.q)
+            qds.append(u.qdot)
+        return type(u)(jnp.asarray(np.concatenate(qs)), jnp.asarray(np.concatenate(qds)))
+
+    def seed001_config(self, **kw):
+        """The trackjax.studies.seed001 Config with this problem's roads (same seeds)."""
+        from trackjax.studies import seed001
+
+        s = self.sim
+        speeds = tuple(sorted({c.speed_kmh for c in self.conditions}))
+        return seed001.Config(n_seeds=s.n_seeds, duration=s.duration, settle=s.settle, dt=s.dt,
+                              save_every=s.save_every, dx=s.dx, seed=s.seed, measured=False,
+                              speeds_kmh=speeds, **kw).validate()
+
+    # evaluation ----------------------------------------------------------------------
+    def metrics(self, u) -> np.ndarray:
+        """Per-run metrics, (K, S, M) numpy."""
+        m = np.asarray(self._metrics(jnp.asarray(u), self.base, self.inputs))
+        return m.reshape(len(self.conditions), self.sim.n_seeds, len(self.names))
+
+    def metric_means(self, u) -> np.ndarray:
+        return self.metrics(u).mean(axis=1)
+
+    def value_fn(self, record=None):
+        """u -> J (scalar); ``record(u, j, aux)`` is called (host callback) on every evaluation."""
+        base, data, value = self.base, self.data, self._value
+
+        def f(u):
+            j, aux = value(u, base, data)
+            if record is not None:
+                jax.debug.callback(record, u, j, aux)
+            return j
+
+        return f
+
+    def value_aux(self, u):
+        """(J, aux) at u, forward only (numpy)."""
+        j, aux = _jit_value(self._value)(jnp.asarray(u), self.base, self.data)
+        return float(j), jax.tree_util.tree_map(np.asarray, aux)
+
+    def value_and_grad(self, u):
+        """(J, dJ/du, aux) at u (numpy)."""
+        (j, aux), g = _jit_vg(self._value)(jnp.asarray(u), self.base, self.data)
+        return float(j), np.asarray(g), jax.tree_util.tree_map(np.asarray, aux)
+
+    def describe_metrics(self, mbar) -> dict:
+        """{condition label: {metric: value}} of a (K, M) mean-metric array."""
+        return {f"{c.road_class}@{c.speed_kmh:g}": {k: float(mbar[i, j])
+                                                     for j, k in enumerate(self.names)}
+                for i, c in enumerate(self.conditions)}
+
+
+@functools.lru_cache(maxsize=16)
+def _jit_value(value):
+    return jax.jit(value)
+
+
+@functools.lru_cache(maxsize=16)
+def _jit_vg(value):
+    return jax.jit(jax.value_and_grad(value, has_aux=True))
+
+
+def quarter_car_base(preset="seed003_truck", strut="model2", **overrides):
+    return quarter_car_preset(preset, strut=strut, **overrides)

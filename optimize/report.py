@@ -1,0 +1,279 @@
+"""Results of a study: results.json, report.md and figures (history, final vs baseline,
+objective slices, convergence against the baselines; d_sweep: sweep curves with the
+gradient optima; comfort_limit: the speed scan)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from optimize.study import finite
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def figures(res, outdir: Path) -> list[Path]:
+    outdir.mkdir(parents=True, exist_ok=True)
+    if res["kind"] == "d_sweep":
+        return _fig_d_sweep(res, outdir)
+    plt = _plt()
+    paths = []
+    g = res["gradient"]
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    for s in sorted({h["start"] for h in g["history"]}):
+        hs = [h for h in g["history"] if h["start"] == s]
+        it = [h["it"] for h in hs]
+        ax[0].semilogy(it, [h["J"] for h in hs], "o-", ms=3, label=f"start {s}")
+        ax[2].semilogy(it, [max(h["grad_norm"], 1e-16) for h in hs], "o-", ms=3)
+        if res["constraints"]:
+            names = res["metric_names"]
+            for k in res["constraints"]:
+                ax[1].plot(it, [h["constraints"][names.index(k)] for h in hs], "o-", ms=3,
+                           label=f"{k} (start {s})")
+    ax[1].axhline(1.0, color="k", ls="--", lw=0.8)
+    ax[0].set_ylabel("objective J")
+    ax[1].set_ylabel("constraint / limit (worst condition)")
+    ax[2].set_ylabel("|dJ/du|")
+    for a in ax:
+        a.set_xlabel("iteration")
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=7)
+    if res["constraints"]:
+        ax[1].legend(fontsize=6)
+    fig.suptitle(f"{res['name']}: {g['method']} history", fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, outdir / "history.png", plt))
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for key, label in (("gradient", f"gradient ({g['method']})"), ("nelder_mead", "Nelder-Mead"),
+                       ("grid", "grid sweep")):
+        r = res.get(key)
+        if not r:
+            continue
+        sims, best, b = [], [], np.inf
+        spent = 0.0
+        for e in r["evals"]:
+            spent += e["cost"] * res["sims_per_eval"]
+            if e["J"] is not None:
+                b = min(b, e["J"])
+            sims.append(spent)
+            best.append(b)
+        if key == "grid":
+            ax.plot([sims[-1]], [best[-1]], "s", ms=8, label=f"{label} ({len(sims)} points)")
+        else:
+            ax.semilogx(sims, best, "-", label=label)
+    c = res["comparison"]
+    ax.axhline(c["target"], color="k", ls=":", lw=0.8, label="best + 1 %")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("simulations (forward equivalents)")
+    ax.set_ylabel("best objective so far")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(_save(fig, outdir / "convergence.png", plt))
+
+    conds = list(res["baseline"]["metrics"])
+    keys = list(res["terms"]) + [k for k in res["constraints"] if k not in res["terms"]]
+    extra = [k for k in ("dlc", "absorbed_power", "body_acc_wk_rms", "stroke_rms",
+                         "driver_wk_rms", "F_ratio", "D_ratio", "S_ratio", "W_ratio")
+             if k in res["metric_names"] and k not in keys]
+    keys = (keys + extra)[:6]
+    fig, ax = plt.subplots(1, len(keys), figsize=(3 * len(keys), 3.4), squeeze=False)
+    xs = np.arange(len(conds))
+    for a, k in zip(ax[0], keys, strict=True):
+        b = [res["baseline"]["metrics"][c][k] for c in conds]
+        o = [res["optimum"]["metrics"][c][k] for c in conds]
+        a.bar(xs - 0.2, b, 0.4, label="baseline")
+        a.bar(xs + 0.2, o, 0.4, label="optimum")
+        if k in res["constraints"]:
+            a.axhline(res["constraints"][k], color="k", ls="--", lw=0.8)
+        a.set_xticks(xs, conds, fontsize=7, rotation=30)
+        a.set_title(k, fontsize=9)
+    ax[0][0].legend(fontsize=7)
+    fig.suptitle(f"{res['name']}: final design vs baseline (seed means; dashed: limit)",
+                 fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, outdir / "final_vs_baseline.png", plt))
+
+    sl = res["slices"]
+    fig, ax = plt.subplots(1, len(sl), figsize=(3.6 * len(sl), 3.3), squeeze=False)
+    for a, (name, s), v in zip(ax[0], sl.items(), res["variables"], strict=True):
+        x = np.array(s["x"]) * v["scale"]
+        j = np.array([np.nan if q is None else q for q in s["J"]])
+        a.semilogx(x, j, "o-", ms=3) if v["transform"] != "logit" else a.plot(x, j, "o-", ms=3)
+        i = res["variables"].index(v)
+        a.axvline(res["optimum"]["x"][i] * v["scale"], color="C1", label="optimum")
+        a.axvline(res["baseline"]["x"][i] * v["scale"], color="C2", ls=":", label="baseline")
+        a.set_xlabel(f"{name} [{v['unit']}]")
+        a.set_ylabel("J")
+        a.set_yscale("log")
+        a.grid(alpha=0.3)
+    ax[0][0].legend(fontsize=7)
+    fig.suptitle(f"{res['name']}: objective slices through the optimum", fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, outdir / "slices.png", plt))
+
+    if "comfort_limit" in res:
+        cl = res["comfort_limit"]
+        fig, ax = plt.subplots(figsize=(6, 3.8))
+        for key in ("baseline", "optimum"):
+            ax.plot(cl["speeds_kmh"], cl[key]["mean"], "o-", label=key)
+        ax.axhline(cl["limit"], color="k", ls="--", lw=0.8, label=f"{cl['limit']:g} W")
+        ax.set_xlabel("speed [km/h]")
+        ax.set_ylabel(f"{cl['metric']} (class {cl['road_class']})")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        paths.append(_save(fig, outdir / "comfort_limit.png", plt))
+    return paths
+
+
+def _fig_d_sweep(res, outdir):
+    plt = _plt()
+    metrics = sorted({r["metric"] for r in res["rows"]})
+    fig, ax = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 3.8), squeeze=False)
+    scale = {"D_rms": (1e3, "mm"), "F_rms": (1e-3, "kN")}
+    for a, m in zip(ax[0], metrics, strict=True):
+        sc, unit = scale.get(m, (1.0, ""))
+        for i, r in enumerate(r for r in res["rows"] if r["metric"] == m):
+            a.plot(r["sweep_d_mm"], np.array(r["sweep_mean"]) * sc, "o-", ms=3, color=f"C{i}",
+                   label=f"{r['speed_kmh']:g} km/h sweep")
+            a.plot([r["grad_d_mm"]], [r["grad_value"] * sc], "*", ms=12, color=f"C{i}",
+                   markeredgecolor="k")
+        a.set_xlabel("tube diameter d [mm]")
+        a.set_ylabel(f"{m} [{unit}]")
+        a.set_yscale("log")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle("seed-001 sweep (lines) and gradient optima (stars), same road seeds",
+                 fontsize=10)
+    fig.tight_layout()
+    return [_save(fig, outdir / "d_sweep.png", plt)]
+
+
+def _save(fig, path, plt):
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _fmt_x(res, x):
+    return ", ".join(f"{v['name']} = {xi * v['scale']:.4g} {v['unit']}"
+                     for v, xi in zip(res["variables"], x, strict=True))
+
+
+def _s(v, fmt="{:.0f}"):
+    return "not reached" if v is None else fmt.format(v)
+
+
+def markdown(res, figs) -> str:
+    lines = [f"# {res['name']}: {res['title']}", "",
+             f"Generated by `python -m optimize {res['study'].get('_file', res['name'])}` "
+             f"({res['machine']}; wall time {res['wall_s']:.0f} s).", ""]
+    if res["kind"] == "d_sweep":
+        lines += ["| metric | speed [km/h] | sweep grid min [mm] | sweep vertex [mm] (95 % CI) | "
+                  "gradient optimum [mm] | grid step [mm] | within one step | iterations | "
+                  "sims gradient | sims grid | check vs sweep at 6 mm |", "|---" * 11 + "|"]
+        for r in res["rows"]:
+            ci = r["vertex_ci95_mm"]
+            lines.append(f"| {r['metric']} | {r['speed_kmh']:g} | {r['grid_min_d_mm']:g} | "
+                         f"{r['vertex_d_mm']:.2f} ({ci[0]:.2f}-{ci[1]:.2f}) | "
+                         f"{r['grad_d_mm']:.3f} | {r['grid_step_mm']:g} | "
+                         f"{'yes' if r['within_one_step'] else 'NO'} | {r['iterations']} | "
+                         f"{r['sims_gradient']:.0f} | {r['sims_grid']} | "
+                         f"{_s(r['consistency_vs_sweep_at_6mm'], '{:.1e}')} |")
+        lines += ["", f"Gradient evaluation cost: {res['grad_cost']['grad_cost']:.2f} forward "
+                  "evaluations (measured).", ""]
+    else:
+        c = res["comparison"]
+        lines += ["## Optimum vs baseline", "",
+                  f"* baseline: {_fmt_x(res, res['baseline']['x'])}: J = "
+                  f"{res['baseline']['J']:.5g} (terms {res['baseline']['terms']:.5g}, penalty "
+                  f"{res['baseline']['penalty']:.3g})",
+                  f"* optimum ({res['gradient']['method']}): {_fmt_x(res, res['optimum']['x'])}:"
+                  f" J = {res['optimum']['J']:.5g} (terms {res['optimum']['terms']:.5g}, "
+                  f"penalty {res['optimum']['penalty']:.3g})", ""]
+        names = list(res["terms"]) + [k for k in res["constraints"] if k not in res["terms"]]
+        lines += ["| condition | " + " | ".join(f"{k} base -> opt" for k in names) + " |",
+                  "|---" * (len(names) + 1) + "|"]
+        for cond in res["baseline"]["metrics"]:
+            cells = []
+            for k in names:
+                b, o = res["baseline"]["metrics"][cond][k], res["optimum"]["metrics"][cond][k]
+                lim = res["constraints"].get(k)
+                mark = "" if lim is None else (" ok" if o <= lim * 1.0 else " **>limit**")
+                cells.append(f"{b:.4g} -> {o:.4g}{mark}")
+            lines.append(f"| {cond} | " + " | ".join(cells) + " |")
+        lines += ["", "## Simulations to come within 1 % of the best objective", "",
+                  f"Best objective found (any method): {c['J_best']:.5g}; target "
+                  f"{c['target']:.5g}. A gradient evaluation counts as "
+                  f"{res['grad_cost']['grad_cost']:.2f} forward simulations (measured wall-time "
+                  f"ratio); {res['sims_per_eval']} simulations per evaluation.", "",
+                  "| method | best J | simulations to 1 % | ratio to gradient |",
+                  "|---|---|---|---|",
+                  f"| gradient ({res['gradient']['method']}, all starts) | "
+                  f"{res['gradient']['best']['J']:.5g} | {_s(c['gradient_all_starts'])} | 1 |",
+                  f"| gradient, first start only | - | {_s(c['gradient_first_start'])} | - |"]
+        if res["grid"]:
+            lines.append(f"| grid {res['grid']['n']}^{len(res['variables'])} | "
+                         f"{res['grid']['best']['J']:.5g} | {_s(c['grid'])} | "
+                         f"{_s(c['ratio_grid'], '{:.2f}')} |")
+        if res["nelder_mead"]:
+            lines.append(f"| Nelder-Mead ({res['nelder_mead']['n_evals']} evals) | "
+                         f"{res['nelder_mead']['best']['J']:.5g} | {_s(c['nelder_mead'])} | "
+                         f"{_s(c['ratio_nelder_mead'], '{:.2f}')} |")
+        fd = res["fd_check"]
+        lines += ["", "## Gradient vs central finite differences", "",
+                  "| point | reverse mode dJ/du | central differences | rel. error |",
+                  "|---|---|---|---|"]
+        for k, r in fd.items():
+            lines.append(f"| {k} | {', '.join(f'{v:.6g}' for v in r['grad'])} | "
+                         f"{', '.join(f'{v:.6g}' for v in r['fd'])} | "
+                         f"{', '.join(f'{v:.1e}' for v in r['rel_err'])} |")
+        gq = res.get("gradient_quality")
+        if gq:
+            lines += ["", "## Gradient variance vs number of road seeds", "",
+                      "std over disjoint seed sets of the S-seed gradient, relative to the "
+                      f"gradient over all {max(gq['seeds']) * gq['n_sets']} seeds:", "",
+                      "| S | sets | " + " | ".join(f"d/du {v['name']}"
+                                                   for v in res["variables"]) + " |",
+                      "|---" * (2 + len(res["variables"])) + "|"]
+            for r in gq["rows"]:
+                lines.append(f"| {r['S']} | {r['n_sets']} | "
+                             + " | ".join(f"{v:.3f}" for v in r["rel_std"]) + " |")
+        if "comfort_limit" in res:
+            cl = res["comfort_limit"]
+            lines += ["", f"## Comfort limit: {cl['metric']} <= {cl['limit']:g} on class "
+                      f"{cl['road_class']}", "",
+                      "| design | highest speed [km/h] |", "|---|---|"]
+            for k in ("baseline", "optimum"):
+                v = cl[k]["limit_speed_kmh"]
+                lines.append(f"| {k} | {_s(v, '{:.1f}')}"
+                             f"{' (top of scan)' if v == cl['speeds_kmh'][-1] else ''} |")
+            lines += ["", "| speed [km/h] | " + " | ".join(f"{v:g}" for v in cl["speeds_kmh"])
+                      + " |", "|---" * (1 + len(cl["speeds_kmh"])) + "|"]
+            for k in ("baseline", "optimum"):
+                lines.append(f"| {k} | " + " | ".join(f"{v:.3g}" for v in cl[k]["mean"]) + " |")
+        lines += ["", "## Messages", ""] + [f"* {m}" for m in res["gradient"]["messages"]]
+    lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
+    return "\n".join(lines)
+
+
+def write(res, outdir) -> Path:
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    figs = figures(res, outdir)
+    (outdir / "results.json").write_text(json.dumps(finite(res), indent=1))
+    md = outdir / "report.md"
+    md.write_text(markdown(res, figs))
+    return md

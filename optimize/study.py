@@ -1,0 +1,416 @@
+"""Studies: a TOML file -> Problem(s), optimiser, baselines, comparisons, results.
+
+Kinds (``kind`` key):
+* ``optimise``: one Problem; gradient runner (multi-start), grid sweep and Nelder-Mead on
+  the same objective and seeds, simulations to come within 1 % of the best objective,
+  gradient vs central finite differences at the baseline and at the optimum, objective
+  slices through the optimum; optional ``[gradient_quality]`` (variance vs seeds).
+* ``d_sweep``: seed-001 vehicle, tube diameter only, one gradient optimisation per speed and
+  metric, against the seed-001 sweep (trackjax.studies.seed001.evaluate) on the same roads,
+  in the same run; the gradient optimum must lie within one grid step of the sweep minimum.
+* ``comfort_limit``: an ``optimise`` study followed by a speed scan of a comfort metric for
+  the baseline and the optimum: the highest speed at which it stays <= ``limit``.
+
+TOML layout: ``name``, ``title``, ``kind``, ``model`` ("quarter_car" | "inplane");
+``[base]`` (preset, strut), ``[sim]`` (SimConfig), ``[[conditions]]`` (road_class,
+speed_kmh, weight), ``[[variables]]`` (Variable), ``[objective]`` (terms, constraints,
+penalty), ``[optimiser]`` (OptConfig), ``[baselines]`` (grid = points per variable,
+nelder_mead = max evaluations), ``[slices]`` (n), plus ``[d_sweep]`` / ``[comfort_limit]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import tomllib
+
+from optimize import baselines
+from optimize.design import Design, variables_from_table
+from optimize.objectives import Condition, Problem, SimConfig
+from optimize.run import OptConfig, measure_grad_cost, optimise
+
+STUDY_DIR = Path(__file__).resolve().parent / "studies"
+KINDS = ("optimise", "d_sweep", "comfort_limit")
+_KEYS = {"name", "title", "kind", "model", "base", "sim", "conditions", "variables",
+         "objective", "optimiser", "baselines", "slices", "d_sweep", "comfort_limit",
+         "gradient_quality"}
+
+
+def load_study(path) -> dict:
+    p = Path(path)
+    if not p.exists() and (STUDY_DIR / p).exists():
+        p = STUDY_DIR / p
+    if not p.exists() and (STUDY_DIR / f"{p}.toml").exists():
+        p = STUDY_DIR / f"{p}.toml"
+    with open(p, "rb") as fh:
+        st = tomllib.load(fh)
+    unknown = set(st) - _KEYS
+    if unknown:
+        raise ValueError(f"{p}: unknown keys {sorted(unknown)}; allowed: {sorted(_KEYS)}")
+    if st.get("kind") not in KINDS:
+        raise ValueError(f"{p}: kind = {st.get('kind')!r}; allowed: {', '.join(KINDS)}")
+    if st.get("model") not in ("quarter_car", "inplane"):
+        raise ValueError(f"{p}: model = {st.get('model')!r}; allowed: quarter_car, inplane")
+    st["_path"] = str(p)
+    return st
+
+
+def reduce_study(st: dict, factor: str) -> dict:
+    """A smaller copy for tests / notebooks: ``factor`` = "tiny"."""
+    st = {k: (dict(v) if isinstance(v, dict) else v) for k, v in st.items()}
+    st["sim"] = st["sim"] | {"n_seeds": 2, "duration": 3.0, "settle": 1.0}
+    st["optimiser"] = st.get("optimiser", {}) | {"max_iter": 4, "starts": 1}
+    st["baselines"] = {"grid": 3, "nelder_mead": 12}
+    st["slices"] = {"n": 3}
+    st.pop("gradient_quality", None)
+    return st
+
+
+def base_params(st):
+    b = st.get("base", {})
+    if st["model"] == "quarter_car":
+        from trackjax.vehicles.quarter_car import quarter_car_preset
+
+        return quarter_car_preset(b.get("preset", "seed003_truck"),
+                                  strut=b.get("strut", "model2"))
+    from trackjax.vehicles.inplane import inplane_preset
+
+    return inplane_preset(b.get("preset", "han2017_vehicle"))
+
+
+def build_problem(st, conditions=None, terms=None, variables=None, base=None, inputs=None):
+    design = Design(variables or variables_from_table(st["variables"]), st["model"])
+    conds = conditions or [Condition(**c) for c in st["conditions"]]
+    ob = st.get("objective", {})
+    return Problem(st["model"], base if base is not None else base_params(st), design, conds,
+                   SimConfig(**st["sim"]), terms or ob["terms"], ob.get("constraints", {}),
+                   ob.get("penalty", 100.0), inputs=inputs)
+
+
+def _opt_cfg(st):
+    return OptConfig(**st.get("optimiser", {})).validate()
+
+
+def machine() -> str:
+    return (f"{platform.machine()}, {os.cpu_count()} cores, load average "
+            f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+
+# ----------------------------------------------------------------------------- pieces
+def finite_difference_check(problem, u, h=1e-4) -> dict:
+    """dJ/du by reverse mode vs central differences (step h in u), forward evaluations."""
+    _, g, _ = problem.value_and_grad(u)
+    fd = np.zeros_like(g)
+    for i in range(len(u)):
+        e = np.zeros_like(u)
+        e[i] = h
+        fd[i] = (problem.value_aux(u + e)[0] - problem.value_aux(u - e)[0]) / (2 * h)
+    rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
+    return {"u": np.asarray(u).tolist(), "h": h, "grad": g.tolist(), "fd": fd.tolist(),
+            "rel_err": rel.tolist(), "max_rel_err": float(rel.max())}
+
+
+def slices(problem, x_opt, n, progress=print) -> dict:
+    design = problem.design
+    axes = baselines.grid_axes(design, n)
+    out = {}
+    for i, v in enumerate(design.variables):
+        js = []
+        for xi in axes[i]:
+            x = np.array(x_opt, dtype=float)
+            x[i] = xi
+            j, aux = problem.value_aux(baselines._u_of_x_clipped(design, x))
+            js.append(j if aux["valid"] else None)
+        out[v.name] = {"x": axes[i].tolist(), "J": js}
+    progress(f"slices: {n} points per variable through the optimum")
+    return out
+
+
+def comparison(problem, grad_res, grid_res, nm_res, tol=0.01) -> dict:
+    """Simulations needed to come within ``tol`` of the best objective found by any method."""
+    cands = [grad_res["best"]["J"]]
+    if grid_res:
+        cands.append(grid_res["best"]["J"])
+    if nm_res:
+        cands.append(nm_res["best"]["J"])
+    j_best = min(cands)
+    target = j_best + tol * abs(j_best)
+    n = problem.sims_per_eval
+    first = [e for e in grad_res["evals"]]
+    n_first = len([h for h in grad_res["history"] if h["start"] == 0])
+    del n_first
+    out = {"J_best": j_best, "target": target, "tol": tol,
+           "gradient_all_starts": baselines.sims_to_within(first, target, n)}
+    # the first start alone (from the baseline design, as Nelder-Mead)
+    k = _evals_of_first_start(grad_res)
+    out["gradient_first_start"] = baselines.sims_to_within(grad_res["evals"][:k], target, n)
+    out["grid"] = baselines.sims_to_within(grid_res["evals"], target, n, whole=True) \
+        if grid_res else None
+    out["nelder_mead"] = baselines.sims_to_within(nm_res["evals"], target, n) if nm_res else None
+    g = out["gradient_all_starts"]
+    for key in ("grid", "nelder_mead"):
+        out[f"ratio_{key}"] = (out[key] / g) if (g and out[key]) else None
+    return out
+
+
+def _evals_of_first_start(res):
+    hist = [h for h in res["history"] if h["start"] == 0]
+    if not hist:
+        return 0
+    sims_at_end = hist[-1]["sims"]
+    spent, k = 0.0, 0
+    for e in res["evals"]:
+        if spent >= sims_at_end - 1e-9:
+            break
+        spent += e["cost"] * res["sims_per_eval"]
+        k += 1
+    return k
+
+
+def gradient_quality(problem, seeds=(1, 2, 4, 8), progress=print) -> dict:
+    """Spread of the S-seed Monte Carlo gradient over disjoint seed sets, S in ``seeds``.
+
+    Uses one Problem with max(seeds) * n_sets road seeds (n_sets = 4 disjoint sets at the
+    largest S); the gradient of the S-seed objective (terms only, no penalty) on each
+    disjoint set of S seeds; std over sets / |mean| per component."""
+    import jax
+    import jax.numpy as jnp
+
+    from optimize.objectives import _inplane_run, _qc_run
+
+    s_max = max(seeds)
+    n_sets = 4
+    st = dataclasses.replace(problem.sim, n_seeds=s_max * n_sets)
+    pb = Problem(problem.model, problem.base, problem.design, problem.conditions, st,
+                 problem.terms, {}, 0.0)
+    run = _qc_run if pb.model == "quarter_car" else _inplane_run
+    alpha = np.asarray(pb.data["alpha"])
+    w = np.asarray(pb.data["cond_w"])
+    kk, ss = len(pb.conditions), st.n_seeds
+    # per-run weight row: w_k alpha_j / ref_kj, one row per (condition, seed) instance
+    rows = np.repeat(w[:, None] * alpha[None, :] / np.asarray(pb.data["ref"]), ss, axis=0)
+    design, base, sim, names = pb.design, pb.base, pb.sim, pb.names
+
+    def single(u, uu, row):
+        m = run(design.apply(base, design.x_of_u(u)), uu, sim)
+        return jnp.sum(jnp.stack([m[k] for k in names]) * row)
+
+    u0 = jnp.asarray(pb.design.u0())
+    g = jax.jit(jax.vmap(jax.grad(single), in_axes=(None, 0, 0)))(u0, pb.inputs,
+                                                                   jnp.asarray(rows))
+    jac = np.asarray(g).reshape(kk, ss, -1).sum(axis=0)  # (S_total, n): sum over conditions
+    out = {"seeds": list(seeds), "n_sets": n_sets, "rows": []}
+    g_all = jac.mean(axis=0)
+    for s in seeds:
+        sets = [jac[i * s:(i + 1) * s].mean(axis=0) for i in range(s_max * n_sets // s)]
+        sets = np.array(sets)
+        out["rows"].append({"S": s, "n_sets": len(sets), "mean": sets.mean(axis=0).tolist(),
+                            "std": sets.std(axis=0, ddof=1).tolist(),
+                            "rel_std": (sets.std(axis=0, ddof=1)
+                                        / np.maximum(np.abs(g_all), 1e-300)).tolist()})
+    out["grad_all"] = g_all.tolist()
+    progress("gradient quality: std of the S-seed gradient / |gradient over all seeds|: "
+             + "; ".join(f"S={r['S']}: " + ", ".join(f"{v:.3f}" for v in r["rel_std"])
+                         for r in out["rows"]))
+    return out
+
+
+# ----------------------------------------------------------------------------- kinds
+def run_optimise(st, out: Path, progress=print, resume=True, problem=None) -> dict:
+    t0 = time.time()
+    pb = problem or build_problem(st)
+    design = pb.design
+    progress(f"{st['name']}: {len(design.variables)} variables ({', '.join(design.names)}), "
+             f"{len(pb.conditions)} conditions x {pb.sim.n_seeds} seeds = {pb.sims_per_eval} "
+             f"simulations per evaluation ({pb.sim.duration:g} s at dt = {pb.sim.dt * 1e3:g} ms)")
+    cost = measure_grad_cost(pb)
+    progress(f"one evaluation: forward {cost['forward_s']:.3f} s, value_and_grad "
+             f"{cost['value_and_grad_s']:.3f} s -> a gradient evaluation counts as "
+             f"{cost['grad_cost']:.2f} forward evaluations")
+    out.mkdir(parents=True, exist_ok=True)
+    ck = out / "checkpoint.npz"
+    if not resume and ck.exists():
+        ck.unlink()
+    res = optimise(pb, _opt_cfg(st), checkpoint=ck, progress=progress,
+                   grad_cost=cost["grad_cost"])
+    bl = st.get("baselines", {})
+    grid = baselines.grid_search(pb, int(bl["grid"]), progress) if bl.get("grid") else None
+    nm = baselines.nelder_mead(pb, int(bl["nelder_mead"]), progress=progress) \
+        if bl.get("nelder_mead") else None
+    u0 = design.u0()
+    u_opt = np.asarray(res["best"]["u"])
+    x_opt = np.asarray(res["best"]["x"])
+    j0, aux0 = pb.value_aux(u0)
+    j1, aux1 = pb.value_aux(u_opt)
+    comp = comparison(pb, res, grid, nm)
+    fd = {"baseline": finite_difference_check(pb, u0),
+          "optimum": finite_difference_check(pb, u_opt)}
+    progress(f"gradient vs central differences: max rel. error {fd['baseline']['max_rel_err']:.2e}"
+             f" (baseline), {fd['optimum']['max_rel_err']:.2e} (optimum)")
+    sl = slices(pb, x_opt, int(st.get("slices", {}).get("n", 7)), progress)
+    gq = gradient_quality(pb, tuple(st["gradient_quality"]["seeds"]), progress) \
+        if "gradient_quality" in st else None
+    result = {
+        "name": st["name"], "title": st.get("title", ""), "kind": st["kind"],
+        "study": {k: v for k, v in st.items() if not k.startswith("_")},
+        "variables": [dataclasses.asdict(v) for v in design.variables],
+        "metric_names": list(pb.names), "conditions": [dataclasses.asdict(c)
+                                                       for c in pb.conditions],
+        "constraints": pb.constraints, "terms": pb.terms, "penalty": pb.penalty,
+        "grad_cost": cost, "sims_per_eval": pb.sims_per_eval,
+        "baseline": {"x": design.x0().tolist(), "J": j0, "terms": float(aux0["terms"]),
+                     "penalty": float(aux0["penalty"]),
+                     "metrics": pb.describe_metrics(aux0["mbar"])},
+        "optimum": {"x": x_opt.tolist(), "J": j1, "terms": float(aux1["terms"]),
+                    "penalty": float(aux1["penalty"]),
+                    "metrics": pb.describe_metrics(aux1["mbar"])},
+        "gradient": res, "grid": grid, "nelder_mead": nm, "comparison": comp,
+        "fd_check": fd, "slices": sl, "gradient_quality": gq,
+        "wall_s": time.time() - t0, "machine": machine(),
+    }
+    return result
+
+
+def run_comfort_limit(st, out: Path, progress=print, resume=True) -> dict:
+    res = run_optimise(st, out, progress, resume)
+    cl = st["comfort_limit"]
+    metric, limit = cl.get("metric", "absorbed_power"), float(cl.get("limit", 6.0))
+    speeds = [float(v) for v in cl["speeds_kmh"]]
+    conds = [Condition(cl["road_class"], v) for v in speeds]
+    pb = build_problem(st, conditions=conds)
+    k = pb.names.index(metric)
+    scan = {}
+    for label, x in (("baseline", res["baseline"]["x"]), ("optimum", res["optimum"]["x"])):
+        u = pb.design.u_of_x(np.asarray(x))
+        m = pb.metrics(u)[:, :, k]  # (speeds, seeds)
+        mean = m.mean(axis=1)
+        scan[label] = {"mean": mean.tolist(), "seeds": m.tolist(),
+                       "limit_speed_kmh": _highest_below(speeds, mean, limit)}
+        progress(f"comfort limit ({label}): {metric} <= {limit:g} up to "
+                 f"{_fmt_speed(scan[label]['limit_speed_kmh'], speeds)}")
+    res["comfort_limit"] = {"metric": metric, "limit": limit, "road_class": cl["road_class"],
+                            "speeds_kmh": speeds, **scan}
+    return res
+
+
+def _fmt_speed(v, speeds):
+    if v is None:
+        return f"none of the scanned speeds (>= {speeds[0]:g} km/h)"
+    if v >= speeds[-1]:
+        return f"the top of the scan, {speeds[-1]:g} km/h or more"
+    return f"{v:.1f} km/h"
+
+
+def _highest_below(speeds, vals, limit):
+    """Highest speed with vals <= limit, by linear interpolation at the first crossing."""
+    if vals[0] > limit:
+        return None
+    for i in range(len(speeds) - 1):
+        if vals[i + 1] > limit:
+            f = (limit - vals[i]) / (vals[i + 1] - vals[i])
+            return float(speeds[i] + f * (speeds[i + 1] - speeds[i]))
+    return float(speeds[-1])
+
+
+def run_d_sweep(st, out: Path, progress=print, resume=True) -> dict:
+    from trackjax.studies import seed001
+
+    t0 = time.time()
+    ds = st["d_sweep"]
+    speeds = [float(v) for v in ds["speeds_kmh"]]
+    metrics = list(ds.get("metrics", ["D_rms", "F_rms"]))
+    diam = [float(d) for d in ds["diameters_mm"]]
+    road = ds.get("road_class", "E")
+    base = base_params(st)
+    pb0 = build_problem(st, conditions=[Condition(road, speeds[0])], terms={metrics[0]: 1.0},
+                        base=base)
+    cfg = pb0.seed001_config(diameters_mm=tuple(diam), batch=int(ds.get("batch", 16)))
+    pts = [seed001.nominal_point(f"iso:{road}", v, d_mm=d) for v in speeds for d in diam]
+    progress(f"{st['name']}: seed-001 sweep, {len(pts)} points x {cfg.n_seeds} seeds "
+             "(trackjax.studies.seed001.evaluate, same roads as the optimiser)")
+    ts = time.time()
+    sweep = seed001.evaluate(pts, cfg, progress)
+    sweep_s = time.time() - ts
+    cost = measure_grad_cost(pb0)
+    progress(f"value_and_grad = {cost['grad_cost']:.2f} forward evaluations")
+    rows = []
+    for v in speeds:
+        pv = build_problem(st, conditions=[Condition(road, v)], terms={metrics[0]: 1.0},
+                           base=base)
+        for metric in metrics:
+            pb = build_problem(st, conditions=[Condition(road, v)], terms={metric: 1.0},
+                               base=base, inputs=pv.inputs)
+            sel = [r for r in sweep if r["point"].speed_kmh == v]
+            x = np.array([r["point"].d_mm for r in sel])
+            seeds = np.array([r["seeds"][metric] for r in sel])
+            ok = np.array([r["ok"] for r in sel])
+            mean = np.where(ok, seeds, np.nan)
+            mean = np.nanmean(mean, axis=1)
+            i = int(np.nanargmin(mean))
+            x_v, ci, interior, sig = seed001.optimum(x, seeds, ok)
+            ck = out / f"checkpoint_{metric}_{v:g}.npz"
+            out.mkdir(parents=True, exist_ok=True)
+            if not resume and ck.exists():
+                ck.unlink()
+            progress(f"-- {metric} at {v:g} km/h: grid minimum {x[i]:g} mm")
+            res = optimise(pb, _opt_cfg(st), checkpoint=ck, progress=progress,
+                           grad_cost=cost["grad_cost"])
+            d_opt = res["best"]["x"][0] * 1e3
+            step = max(x[i] - x[i - 1] if i > 0 else 0.0, x[i + 1] - x[i] if i < len(x) - 1
+                       else 0.0)
+            j_base = float(pb.baseline_metrics[0, pb.names.index(metric)])
+            nom = [r for r in sel if abs(r["point"].d_mm - 6.0) < 1e-9]
+            consistency = (float(np.mean(nom[0]["seeds"][metric])) / j_base - 1.0) if nom \
+                else None
+            target_j = min(res["best"]["J"] * j_base, float(mean[i]))
+            rows.append({
+                "speed_kmh": v, "metric": metric, "sweep_d_mm": x.tolist(),
+                "sweep_mean": mean.tolist(), "grid_min_d_mm": float(x[i]),
+                "vertex_d_mm": x_v, "vertex_ci95_mm": list(ci), "interior": interior,
+                "significant": sig, "grad_d_mm": d_opt, "grad_value": res["best"]["J"] * j_base,
+                "grid_step_mm": float(step), "within_one_step": bool(abs(d_opt - x[i]) <= step),
+                "iterations": len(res["history"]), "sims_gradient": res["sims_total"],
+                "sims_grid": len(x) * cfg.n_seeds,
+                "sims_gradient_to_1pct": baselines.sims_to_within(
+                    res["evals"], 1.01 * target_j / j_base, pb.sims_per_eval),
+                "consistency_vs_sweep_at_6mm": consistency, "messages": res["messages"],
+                "history": res["history"]})
+            r = rows[-1]
+            progress(f"   {metric} {v:g} km/h: gradient d = {d_opt:.3f} mm, sweep grid min "
+                     f"{x[i]:g} mm (vertex {x_v:.2f}), step {step:g} mm -> within one step: "
+                     f"{r['within_one_step']}")
+    return {"name": st["name"], "title": st.get("title", ""), "kind": "d_sweep",
+            "study": {k: v for k, v in st.items() if not k.startswith("_")},
+            "rows": rows, "grad_cost": cost, "sweep_wall_s": sweep_s,
+            "wall_s": time.time() - t0, "machine": machine(),
+            "all_within_one_step": all(r["within_one_step"] for r in rows)}
+
+
+def run_study(st, out, progress=print, resume=True) -> dict:
+    out = Path(out)
+    if st["kind"] == "optimise":
+        return run_optimise(st, out, progress, resume)
+    if st["kind"] == "comfort_limit":
+        return run_comfort_limit(st, out, progress, resume)
+    return run_d_sweep(st, out, progress, resume)
+
+
+def finite(obj):
+    """JSON-ready copy: NaN / inf -> None, numpy -> python (no NaN is ever written)."""
+    if isinstance(obj, dict):
+        return {str(k): finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return finite(obj.tolist())
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, (np.integer, np.bool_)):
+        return obj.item()
+    return obj
