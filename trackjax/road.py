@@ -116,6 +116,7 @@ import numpy as np
 from jax import lax
 
 from trackjax._validate import check_choice, check_positive, check_range
+from trackjax.simulate import InputStream
 
 __all__ = [
     "ISO8608_GQ0",
@@ -124,6 +125,8 @@ __all__ = [
     "iso8608_gq0",
     "iso8608_psd",
     "profile_filtered_noise",
+    "filtered_noise_stream",
+    "filtered_noise_stream_profile",
     "profile_spectral",
     "sinusoid_profile",
     "triangular_obstacle_profile",
@@ -212,6 +215,89 @@ def profile_filtered_noise(key, road_class: str, speed, length, dx, f0=0.0628):
     sigma = jnp.sqrt(math.pi * ISO8608_N0**2 * gq0 * speed / (2.0 * f0))
     a_h = 2.0 * math.pi * f0 * dx / speed  # decay per sample, 2 pi f0 h
     return _ou_samples(key, sigma, jnp.exp(-a_h), sigma * jnp.sqrt(-jnp.expm1(-2.0 * a_h)), m)
+
+
+def _stream_constants(road_class, speed, dt, half_steps_per_sample, f0):
+    gq0 = iso8608_gq0(road_class)
+    check_positive("speed", speed, "m/s")
+    check_positive("dt", dt, "s")
+    check_positive("f0", f0, "Hz")
+    m = half_steps_per_sample
+    if int(m) != m or m < 1:
+        raise ValueError(f"half_steps_per_sample = {m!r}; allowed: integer >= 1")
+    dx = int(m) * speed * dt / 2.0
+    sigma = jnp.sqrt(math.pi * ISO8608_N0**2 * gq0 * speed / (2.0 * f0))
+    a_h = math.pi * f0 * int(m) * dt  # 2 pi f0 dx / v
+    return int(m), dx, sigma, math.exp(-a_h), math.sqrt(-math.expm1(-2.0 * a_h))
+
+
+def _stream_normal(key, s):
+    """Standard normal of profile sample s = -1, 0, 1, ... (float32, as _ou_samples)."""
+    return jax.random.normal(jax.random.fold_in(key, s + 1), (), dtype=jnp.float32)
+
+
+def filtered_noise_stream(key, road_class: str, speed, dt: float, n_steps: int,
+                          half_steps_per_sample: int = 1, f0: float = 0.0628) -> InputStream:
+    """Seed 003 eq. 17 road generated inside the time loop (an :class:`InputStream`).
+
+    The same process as :func:`profile_filtered_noise` (stationary OU samples z_s at
+    x_s = s dx, exact AR(1) step E3) and the same wheel input as :func:`wheel_inputs`
+    (E7: q and the central-difference slope, both linearly interpolated, qdot = v slope)
+    for a single wheel starting at node 0, with dx = m v dt / 2 (m =
+    ``half_steps_per_sample``: the profile node spacing in half-steps). Only a window of
+    four samples (z_{i-1} .. z_{i+2} around the current segment i) is kept; sample s uses
+    the normal ``normal(fold_in(key, s + 1))``, so a stream is reproducible and its
+    profile is available for checks from :func:`filtered_noise_stream_profile`.
+
+    Args: key (PRNG key), road_class "A".."H", speed v [m/s] > 0 (may be traced),
+    dt [s] > 0, n_steps N >= 1, half_steps_per_sample m >= 1, f0 [Hz] > 0.
+    Returns an InputStream emitting :class:`RoadInput` (q [m], qdot [m/s]) scalars.
+    """
+    if int(n_steps) != n_steps or n_steps < 1:
+        raise ValueError(f"n_steps = {n_steps!r} is not allowed; allowed: integer >= 1")
+    m, dx, sigma, phi, gain = _stream_constants(road_class, speed, dt, half_steps_per_sample, f0)
+    dtype = jnp.result_type(float)
+    z = [sigma * _stream_normal(key, -1).astype(dtype)]
+    for s in range(3):
+        z.append(phi * z[-1] + gain * sigma * _stream_normal(key, s).astype(dtype))
+    state = {"key": key, "w": jnp.stack(z), "frac": jnp.zeros((), dtype),
+             "phi": jnp.asarray(phi, dtype), "gain": gain * sigma,
+             "slope_rate": jnp.asarray(speed, dtype) / (2.0 * dx), "m": jnp.asarray(m)}
+    return InputStream(state=state, advance=_noise_advance, emit=_noise_emit, n_steps=int(n_steps))
+
+
+def _noise_advance(g, j):
+    m = g["m"]
+    shift = (j % m) == 0
+    w = g["w"]
+    s_new = j // m + 2
+    z_new = g["phi"] * w[3] + g["gain"] * _stream_normal(g["key"], s_new).astype(w.dtype)
+    w = jnp.where(shift, jnp.concatenate([w[1:], z_new[None]]), w)
+    return g | {"w": w, "frac": (j % m).astype(w.dtype) / m.astype(w.dtype)}
+
+
+def _noise_emit(g):
+    w, f = g["w"], g["frac"]
+    slope_i, slope_n = w[2] - w[0], w[3] - w[1]  # times 1/(2 dx)
+    return RoadInput(q=w[1] + f * (w[2] - w[1]),
+                     qdot=g["slope_rate"] * (slope_i + f * (slope_n - slope_i)))
+
+
+def filtered_noise_stream_profile(key, road_class: str, speed, dt: float, n_steps: int,
+                                  half_steps_per_sample: int = 1, f0: float = 0.0628):
+    """The profile a :func:`filtered_noise_stream` walks over, as an array.
+
+    Returns (z, dx): z [m] at x = (s - 1) dx for s = 0 .. S (S covers N steps plus the
+    stream's look-ahead), i.e. ``wheel_inputs(z, dx, speed, dt, N, x_start=dx)`` gives
+    the stream's inputs (up to rounding).
+    """
+    m, dx, sigma, phi, gain = _stream_constants(road_class, speed, dt, half_steps_per_sample, f0)
+    n_samples = (2 * int(n_steps)) // m + 4
+    dtype = jnp.result_type(float)
+    xi = jnp.stack([_stream_normal(key, s) for s in range(-1, n_samples - 1)]).astype(dtype)
+    innov = jnp.where(jnp.arange(n_samples) == 0, sigma, gain * sigma) * xi
+    _, z = lax.scan(lambda q, e: (phi * q + e, phi * q + e), jnp.zeros((), dtype), innov)
+    return z, dx
 
 
 @partial(jax.jit, static_argnames=("m",))

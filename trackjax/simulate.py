@@ -30,7 +30,9 @@ state; float64 needs ``jax.config.update("jax_enable_x64", True)``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -39,7 +41,7 @@ from jax import lax
 
 from trackjax._validate import check_choice, check_positive
 
-__all__ = ["Solution", "simulate", "half_step_times", "n_steps_of"]
+__all__ = ["InputStream", "Solution", "simulate", "half_step_times", "n_steps_of"]
 
 _METHODS = ("rk4", "heun", "euler")
 
@@ -61,6 +63,32 @@ class Solution(NamedTuple):
     stats: dict | None = None
 
 
+@dataclasses.dataclass(frozen=True)
+class InputStream:
+    """Inputs generated inside the time loop instead of stored on the half-step grid.
+
+    For long runs and memory-lean reverse mode: a stored input costs (2N+1) values per
+    signal and seed, and ``lax.scan`` keeps a time-major copy of it; a stream keeps only
+    its generator state in the loop carry (recomputed inside checkpointed chunks), so
+    memory no longer grows with N (benchmarks/README.md, "Gradient memory").
+
+    state: generator state at half-step 0 (pytree of arrays; traced, vmappable).
+    advance: ``advance(state, j) -> state`` moves the generator to half-step j (called
+      for j = 1 .. 2N in order); static (a module-level function, hashable).
+    emit: ``emit(state) -> u``, the model's input pytree at the current half-step; static.
+    n_steps: number of integrator steps N >= 1; static.
+    """
+
+    state: Any
+    advance: Callable = dataclasses.field(metadata={"static": True})
+    emit: Callable = dataclasses.field(metadata={"static": True})
+    n_steps: int = dataclasses.field(metadata={"static": True})
+
+
+jax.tree_util.register_dataclass(InputStream, data_fields=["state"],
+                                 meta_fields=["advance", "emit", "n_steps"])
+
+
 def half_step_times(t_end: float, dt: float, t0: float = 0.0):
     """Times of the half-step input grid for a run of duration ``t_end - t0``.
 
@@ -74,6 +102,11 @@ def half_step_times(t_end: float, dt: float, t0: float = 0.0):
 
 
 def n_steps_of(inputs) -> int:
+    if isinstance(inputs, InputStream):
+        n = inputs.n_steps
+        if int(n) != n or n < 1:
+            raise ValueError(f"InputStream.n_steps = {n!r}; allowed: integer >= 1")
+        return int(n)
     leaves = jax.tree_util.tree_leaves(inputs)
     if not leaves:
         raise ValueError("inputs must hold at least one array on the half-step grid")
@@ -150,7 +183,8 @@ def simulate(
     Args:
       model: object with ``initial_state``, ``vector_field``, ``outputs`` (see module doc).
       params: parameter pytree of the model.
-      inputs: pytree of arrays on the half-step grid, leading axis 2N+1.
+      inputs: pytree of arrays on the half-step grid, leading axis 2N+1, or an
+        :class:`InputStream` that generates them inside the loop.
       dt: step [s], > 0 (a Python float: it is static).
       y0: initial state; default ``model.initial_state(params, inputs)``.
       outputs: names of the outputs to keep (None keeps all the model returns; ``()``
@@ -188,8 +222,13 @@ def simulate(
     running = tuple(running)
     params = _cast(params, dtype)
     inputs = _cast(inputs, dtype)
+    stream = inputs if isinstance(inputs, InputStream) else None
+    tmap = jax.tree_util.tree_map
+    u0 = stream.emit(stream.state) if stream is not None else tmap(lambda a: a[0], inputs)
     if y0 is None:
-        y0 = model.initial_state(params, inputs)
+        # a stream gives initial_state a one-sample grid (models read inputs at t0)
+        grid = tmap(lambda a: jnp.asarray(a)[None], u0) if stream is not None else inputs
+        y0 = model.initial_state(params, grid)
     y0 = _cast(y0, dtype)
     if n % save_every:
         raise ValueError(f"save_every = {save_every} must divide the number of steps N = {n}")
@@ -204,10 +243,6 @@ def simulate(
 
     run_params = model.prepare(params) if hasattr(model, "prepare") else params
     step = _make_step(model.vector_field, run_params, dt, method)
-    tmap = jax.tree_util.tree_map
-    u0 = tmap(lambda a: a[0], inputs)
-    u_half = tmap(lambda a: a[1::2], inputs)
-    u_end = tmap(lambda a: a[2::2], inputs)
     fdtype = dtype or jnp.result_type(float)
     t_start = t0 + dt * jnp.arange(n, dtype=fdtype)
     k_next = jnp.arange(1, n + 1)  # sample index reached by each step
@@ -256,32 +291,44 @@ def simulate(
             acc[name] = (z, z, z, jnp.full_like(x, jnp.inf), jnp.full_like(x, -jnp.inf))
         return stats_update(acc, out_first, jnp.asarray(0))
 
-    # carry = (y, u at the start of the step, running statistics)
+    # carry = (y, u at the start of the step, stream state or None, running statistics);
+    # xs = (step start time, sample index reached k, [u mid-step, u end-of-step])
     def advance(carry, xs):
-        y, ua, acc = carry
-        t, k, uh, ub = xs
+        y, ua, g, acc = carry
+        t, k = xs[0], xs[1]
+        if stream is not None:
+            g = stream.advance(g, 2 * k - 1)
+            uh = stream.emit(g)
+            g = stream.advance(g, 2 * k)
+            ub = stream.emit(g)
+        else:
+            uh, ub = xs[2], xs[3]
         y = step(t, y, ua, uh, ub)
         o = model.outputs(run_params, y, ub) if running else None
-        return (y, ub, stats_update(acc, o, k)), o
+        return (y, ub, g, stats_update(acc, o, k)), o
 
     def one_step_saved(carry, xs):
         carry, o = advance(carry, xs)
-        y, ub, _ = carry
+        y, ub = carry[0], carry[1]
         return carry, record(y, o if o is not None else model.outputs(run_params, y, ub))
 
     def saved_block(carry, xs):
         carry, _ = lax.scan(lambda c, x: (advance(c, x)[0], None), carry, xs)
-        y, ub, _ = carry
+        y, ub = carry[0], carry[1]
         return carry, record(y, model.outputs(run_params, y, ub))
 
     def reshape(tree, *shape):
         return tmap(lambda a: a.reshape(shape + a.shape[1:]), tree)
 
-    xs_flat = (t_start, k_next, u_half, u_end)
+    if stream is not None:
+        xs_flat = (t_start, k_next)
+    else:
+        xs_flat = (t_start, k_next, tmap(lambda a: a[1::2], inputs),
+                   tmap(lambda a: a[2::2], inputs))
     n_save = n // save_every
     body = one_step_saved if save_every == 1 else saved_block
     xs = xs_flat if save_every == 1 else reshape(xs_flat, n_save, save_every)
-    carry0 = (y0, u0, stats_init())
+    carry0 = (y0, u0, stream.state if stream is not None else None, stats_init())
 
     if checkpoint_chunk is None:
         carry, rec = lax.scan(body, carry0, xs)
@@ -295,7 +342,7 @@ def simulate(
         shape = (n // chunk, per_chunk) if save_every == 1 else (n // chunk, per_chunk, save_every)
         carry, rec = lax.scan(chunk_fn, carry0, reshape(xs_flat, *shape))
         rec = tmap(lambda a: a.reshape((n_save,) + a.shape[2:]), rec)
-    y_final, _, acc = carry
+    y_final, acc = carry[0], carry[3]
 
     out0, ys0 = record(y0, out_first)
     prepend = lambda first, rest: jnp.concatenate([jnp.asarray(first)[None], rest], axis=0)
