@@ -65,8 +65,13 @@ def test_stream_profile_has_the_iso_variance_and_vmaps():
     v_stream, v_ref = float(jnp.var(zs)), float(jnp.var(ref))
     assert v_stream == pytest.approx(v_ref, rel=0.25)
     p = quarter_car_preset(strut="model1")
-    run = jax.vmap(lambda k: simulate(MODEL, p, filtered_noise_stream(k, "C", V, DT, 100), DT,
-                                      outputs=(), running=("tire_force",)).stats["tire_force"]["var"])
+
+    def var(k):
+        u = filtered_noise_stream(k, "C", V, DT, 100)
+        return simulate(MODEL, p, u, DT, outputs=(), running=("tire_force",)).stats[
+            "tire_force"]["var"]
+
+    run = jax.vmap(var)
     out = run(keys[:4])
     assert out.shape == (4,) and bool(jnp.all(jnp.isfinite(out))) and len(set(map(float, out))) == 4
 
