@@ -3,12 +3,14 @@
 Public API (DESIGN.md item 8); everything not listed here is private.
 """
 
+from trackjax.batch import seed_mesh, simulate_many
 from trackjax.hydraulics.strut import ConsistentStrut, HPSUnit, Seed003Strut
 from trackjax.montecarlo import quarter_car_monte_carlo, quarter_car_road_metrics, summarize
 from trackjax.presets import available_presets, load_preset
 from trackjax.road import (
     ISO8608_GQ0,
     RoadInput,
+    filtered_noise_stream,
     iso8608_gq0,
     iso8608_psd,
     load_profile,
@@ -19,7 +21,7 @@ from trackjax.road import (
     triangular_obstacle_profile,
     wheel_inputs,
 )
-from trackjax.simulate import Solution, simulate
+from trackjax.simulate import InputStream, Solution, simulate
 from trackjax.vehicles.quarter_car import (
     QuarterCar,
     QuarterCarParams,
@@ -30,6 +32,10 @@ from trackjax.vehicles.quarter_car import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "seed_mesh",
+    "simulate_many",
+    "InputStream",
+    "filtered_noise_stream",
     "ConsistentStrut",
     "HPSUnit",
     "ISO8608_GQ0",
