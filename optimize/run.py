@@ -10,10 +10,15 @@ evaluation with gradient).
 
 Per iteration:
 * Adam (``optax.adam(lr)`` in u): one value_and_grad at the current design, one step.
-* L-BFGS (``optax.lbfgs()``, zoom line search, strong Wolfe): every value the line search
-  asks for is one value_and_grad; the accepted point's value and gradient are reused
-  (``optax.value_and_grad_from_state``). Evaluations are counted by a host callback inside
-  the objective, so nothing the line search does goes uncounted.
+* L-BFGS: the direction from ``optax.scale_by_lbfgs()`` (two-loop recursion, memory 10,
+  updated from the actual steps taken), then a backtracking Armijo line search on the host
+  (first trial step 1, capped at max |du| <= MAX_STEP_U; halving; at most MAX_LS trials);
+  every trial is one value_and_grad whose gradient the next iteration reuses. A direction
+  that is not a descent direction resets the memory (steepest descent). The one compiled
+  value_and_grad is shared by every start, every Problem of the same structure (e.g. the
+  speeds of a sweep), the finite-difference check and the cost measurement; a line search
+  compiled inside the step (optax's zoom search in ``lax.while_loop``) took minutes to
+  compile for the tracked vehicle, once per Problem.
 
 Rejection: an evaluation whose metrics are not finite, or which drives a gas volume below
 GAS_FRAC_MIN of its reference volume (objectives.py), is invalid. If the design a step
@@ -167,26 +172,9 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
     design = problem.design
     if cfg.method == "adam":
         opt = optax.adam(cfg.lr)
-    else:
-        opt = optax.lbfgs()
-    records = []
-
-    def record(u, j, aux):
-        records.append((np.asarray(u), float(j), jax.tree_util.tree_map(np.asarray, aux)))
-
-    f = problem.value_fn(record)
-
-    if cfg.method == "adam":
-        vg = jax.jit(lambda u: jax.value_and_grad(f)(u))
-    else:
-        vgs = optax.value_and_grad_from_state(f)
-
-        @jax.jit
-        def lbfgs_step(u, state):
-            v, g = vgs(u, state=state)
-            upd, state = opt.update(g, state, u, value=v, grad=g, value_fn=f)
-            return optax.apply_updates(u, upd), state
-
+    else:  # L-BFGS direction (two-loop recursion); the line search is below
+        opt = optax.chain(optax.scale_by_lbfgs(), optax.scale(-1.0))
+    upd_fn = _update_fn(opt)
     starts = start_points(problem, cfg)
     ckpt = Path(checkpoint) if checkpoint else None
     st = {"start": 0, "it": 0, "global_it": 0, "u": starts[0].tolist(), "u_prev": None,
@@ -200,61 +188,44 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
     t0 = time.time()
     n_sim = problem.sims_per_eval
 
-    def log_eval(j, aux, kind):
-        st["evals"].append({"J": j if aux["valid"] else None, "valid": bool(aux["valid"]),
-                            "cost": grad_cost if kind == "vg" else 1.0})
+    def evaluate(u):
+        j, g, aux = problem.value_and_grad(np.asarray(u))
+        ok = bool(aux["valid"]) and np.all(np.isfinite(g)) and math.isfinite(j)
+        st["evals"].append({"J": j if ok else None, "valid": ok, "cost": grad_cost})
+        return j, g, aux, ok
+
+    def reject(u_bad, aux, why=None):
+        why = why or (_reason(aux) if not aux["valid"] else "non-finite gradient")
+        msg = (f"[start {st['start']}] iteration {st['it']}: design step rejected: {why}; "
+               f"x = {design.describe(np.asarray(design.x_of_u(jnp.asarray(u_bad))))}")
+        progress(msg)
+        st["messages"].append(msg)
 
     while st["start"] < len(starts):
-        u = jnp.asarray(st["u"])
+        u = np.asarray(st["u"], dtype=float)
+        cur = None  # (J, grad, aux) at u
+        stop = None
         while st["it"] < cfg.max_iter:
-            records.clear()
-            if cfg.method == "adam":
-                j, g = vg(u)
-                g = np.asarray(g)
-                rec = records[-1]
-            else:
-                u_new, new_state = lbfgs_step(u, opt_state)
-                evals = list(records)
-                for _, jj, aa in evals:
-                    log_eval(jj, aa, "vg")
-                match = [r for r in evals if np.array_equal(r[0], np.asarray(u_new))]
-                if not match:  # line search returned a point it did not evaluate
-                    records.clear()
-                    jax.jit(jax.value_and_grad(f))(u_new)
-                    log_eval(records[-1][1], records[-1][2], "vg")
-                    match = records[-1:]
-                rec = match[-1]
-                g = np.asarray(optax.tree_utils.tree_get(new_state, "grad"))
-            aux = rec[2]
-            if cfg.method == "adam":
-                log_eval(rec[1], aux, "vg")
-            if not aux["valid"] or not np.all(np.isfinite(g)):
-                why = _reason(aux) if not aux["valid"] else "non-finite gradient"
-                msg = (f"[start {st['start']}] iteration {st['it']}: design step rejected: "
-                       f"{why}; x = {design.describe(np.asarray(design.x_of_u(rec[0])))}")
-                progress(msg)
-                st["messages"].append(msg)
-                st["rejects"] += 1
-                if st["u_prev"] is None or st["rejects"] >= cfg.max_rejects:
-                    st["messages"].append(f"[start {st['start']}] stopped: {st['rejects']} "
-                                          "consecutive rejections")
-                    break
-                u = jnp.asarray(st["u_prev"])
-                if cfg.method == "adam":
+            if cur is None:
+                j, g, aux, ok = evaluate(u)
+                if not ok:
+                    reject(u, aux)
+                    st["rejects"] += 1
+                    if st["u_prev"] is None or st["rejects"] >= cfg.max_rejects:
+                        stop = f"{st['rejects']} consecutive rejections"
+                        break
+                    u = np.asarray(st["u_prev"])
                     st["lr_scale"] *= 0.5
                     opt_state = prev_state
-                else:
-                    opt_state = opt.init(u)
-                st["it"] += 1
-                continue
+                    st["it"] += 1
+                    continue
+                cur = (j, g, aux)
+            j, g, aux = cur
             st["rejects"] = 0
-            if cfg.method == "lbfgs":
-                u, opt_state = u_new, new_state
-            j = rec[1]
-            x = np.asarray(design.x_of_u(jnp.asarray(rec[0])))
+            x = np.asarray(design.x_of_u(jnp.asarray(u)))
             gn = float(np.linalg.norm(g))
             h = {"start": st["start"], "it": st["it"], "J": j, "terms": float(aux["terms"]),
-                 "penalty": float(aux["penalty"]), "grad_norm": gn, "u": rec[0].tolist(),
+                 "penalty": float(aux["penalty"]), "grad_norm": gn, "u": u.tolist(),
                  "x": x.tolist(), "constraints": np.asarray(aux["constraint_ratio"]).tolist(),
                  "sims": n_sim * sum(e["cost"] for e in st["evals"])}
             st["history"].append(h)
@@ -265,37 +236,40 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
                      f"{'constraints ' + cons + '  ' if cons else ''}|g| = {gn:.2e}  "
                      + "  ".join(f"{k} = {v:.4g}" for k, v in design.describe(x).items())
                      + f"  [{h['sims']:.0f} sims, {time.time() - t0:.0f} s]")
-            mine = [e["J"] for e in st["history"] if e["start"] == st["start"]]
-            best_now = min(mine)
+            best_now = min(e["J"] for e in st["history"] if e["start"] == st["start"])
             st["best_hist"].append(best_now)
             st["it"] += 1
             st["global_it"] += 1
-            stop = None
             if gn < cfg.gtol:
                 stop = f"gradient norm {gn:.2e} < gtol"
             elif len(st["best_hist"]) > cfg.patience:
                 old = st["best_hist"][-1 - cfg.patience]
                 if old - best_now <= cfg.ftol * abs(old):
                     stop = f"best J improved < ftol over {cfg.patience} iterations"
-            if stop is None and cfg.method == "adam":
-                st["u_prev"] = np.asarray(u).tolist()
+            if stop is None:
+                st["u_prev"] = u.tolist()
                 prev_state = opt_state
-                upd, opt_state = opt.update(jnp.asarray(g), opt_state, u)
-                u = u + st["lr_scale"] * upd
-            elif stop is None:
-                st["u_prev"] = np.asarray(u).tolist()
+                d, opt_state = upd_fn(jnp.asarray(g), opt_state, jnp.asarray(u))
+                d = np.asarray(d)
+                if cfg.method == "adam":
+                    u = u + st["lr_scale"] * d
+                    cur = None
+                else:
+                    u, cur, opt_state, why = _line_search(u, j, g, d, opt_state, opt, evaluate,
+                                                          reject, cfg)
+                    if cur is None:
+                        stop = why
             st["u"] = np.asarray(u).tolist()
             if stop is not None:
-                st["messages"].append(f"[start {st['start']}] stop at iteration "
-                                      f"{st['it'] - 1}: {stop}")
-                progress(st["messages"][-1])
                 break
             if ckpt is not None and st["global_it"] % cfg.checkpoint_every == 0:
                 _save(ckpt, st, (opt_state, prev_state))
                 if interrupt_at is not None and st["global_it"] >= interrupt_at:
                     raise Interrupted(f"interrupted after iteration {st['global_it']}")
-        else:
-            st["messages"].append(f"[start {st['start']}] stop: max_iter = {cfg.max_iter}")
+        msg = f"[start {st['start']}] stop at iteration {st['it'] - 1}: " + \
+            (stop or f"max_iter = {cfg.max_iter}")
+        st["messages"].append(msg)
+        progress(msg)
         mine = [e for e in st["history"] if e["start"] == st["start"]]
         if mine:
             st["finished"].append(min(mine, key=lambda e: e["J"]))
@@ -316,6 +290,38 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
             "messages": st["messages"], "grad_cost": grad_cost, "sims_per_eval": n_sim,
             "sims_total": n_sim * sum(e["cost"] for e in st["evals"]),
             "wall_s": time.time() - t0}
+
+
+MAX_STEP_U = 1.0  # largest first trial step of the line search, max |du| [-]
+ARMIJO_C1 = 1e-4
+MAX_LS = 8
+
+
+def _line_search(u, j, g, d, state, opt, evaluate, reject, cfg):
+    """Backtracking (Armijo) line search along the L-BFGS direction d; every trial is one
+    value_and_grad (its gradient is the next iteration's). The first trial step is 1,
+    capped so that max |du| <= MAX_STEP_U; invalid trials are rejected with a message and
+    halve the step. If d is not a descent direction the memory is reset (steepest descent).
+    Returns (u_new, (J, g, aux) | None, state, reason)."""
+    slope = float(np.dot(g, d))
+    if not slope < 0:
+        state = opt.init(jnp.asarray(u))
+        d = -g
+        slope = float(np.dot(g, d))
+    step = min(1.0, MAX_STEP_U / max(float(np.max(np.abs(d))), 1e-300))
+    for _ in range(MAX_LS):
+        u_try = u + step * d
+        jt, gt, auxt, ok = evaluate(u_try)
+        if not ok:
+            reject(u_try, auxt)
+        elif jt <= j + ARMIJO_C1 * step * slope:
+            return u_try, (jt, gt, auxt), state, None
+        step *= 0.5
+    return u, None, state, f"line search failed after {MAX_LS} trials"
+
+
+def _update_fn(opt):
+    return jax.jit(lambda g, s, u: opt.update(g, s, u))
 
 
 def _cons_vals(problem, aux):
