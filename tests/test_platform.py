@@ -1,0 +1,282 @@
+"""2S1 platform (seed 002): sharing with the in-plane model, no roll under symmetric input,
+static equilibrium by hand, spring-pack hysteresis energy, gradients, validation, solve_ivp.
+
+Sizes are tiny (compile time dominates): every run is < 1 s of simulated time.
+"""
+
+import dataclasses
+import math
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from trackjax.road import RoadInput, triangular_obstacle_profile, wheel_inputs
+from trackjax.simulate import simulate
+from trackjax.vehicles.inplane import InplaneModel, InplaneParams
+from trackjax.vehicles.platform import (
+    PLATFORM_CONFIGS,
+    PlatformModel,
+    platform_inputs,
+    platform_preset,
+)
+from trackjax.vehicles.suspension import (
+    DEG,
+    RotaryArm,
+    SpringPack,
+    TorsionBar,
+    WheelDamper,
+    dahl_loop_energy,
+)
+
+MODEL = PlatformModel()
+DT = 2e-3
+_INITIAL = jax.jit(MODEL.initial_state)
+
+
+def _small(config="second_modernised", kinds=("pack", "bar", "pack")):
+    """A 3-axle platform from the preset's components (stations 1, 4, 7; dampers at the
+    ends): the same code path as the 7-axle one, with a fraction of its compile time."""
+    p = platform_preset(config)
+    bar = TorsionBar(p.springs[0].total_stiffness, p.springs[0].arm) \
+        if isinstance(p.springs[0], SpringPack) else p.springs[0]
+    pack = platform_preset("second_modernised").springs[0]
+    springs = tuple(pack if k == "pack" else bar for k in kinds)
+    return dataclasses.replace(p, stations=p.stations[::3], springs=springs,
+                               dampers=(p.dampers[0], None, p.dampers[-1])).validate()
+
+
+def _kicked(p, vz=0.15, vphi=0.08, vtheta=-0.05):
+    """Static state on flat road with a velocity kick (excites the hysteresis)."""
+    n = p.n_wheels
+    u0 = RoadInput(q=jnp.zeros((1, 2, n)), qdot=jnp.zeros((1, 2, n)))
+    y = _INITIAL(p, u0)
+    return y._replace(vz=y.vz + vz, vphi=y.vphi + vphi, vtheta=y.vtheta + vtheta)
+
+
+def _flat(p, n_steps):
+    z = jnp.zeros((2 * n_steps + 1, 2, p.n_wheels))
+    return RoadInput(q=z, qdot=z)
+
+
+# ------------------------------------------------------------------ sharing / symmetry
+def test_symmetric_obstacle_no_roll_and_equals_inplane():
+    """Identical tracks + obstacle under both: roll stays 0 and bounce/pitch equal the
+    in-plane model with sides = 2 built from the same components (bars, contact, track)."""
+    p = dataclasses.replace(_small("basic", ("bar",) * 3), dampers=(None,) * 3)
+    n = 300
+    v = 3.8 / 3.6
+    x = np.asarray(p.stations)
+    z = triangular_obstacle_profile(x[0] - x[-1] + v * n * DT + 0.5, 0.002, x[0] - x[-1] + 0.05)
+    u = platform_inputs(p, z, z, 0.002, v, DT, n)
+    sol = jax.jit(lambda pp, uu: simulate(MODEL, pp, uu, DT))(p, u)
+    ip = InplaneParams(sprung_mass=p.sprung_mass, pitch_inertia=p.pitch_inertia,
+                       unsprung_mass=p.unsprung_mass, stations=p.stations, driver_station=0.0,
+                       suspension=p.springs[0], contact=p.contact, track=p.track, sides=2)
+    ui = wheel_inputs(z, 0.002, v, DT, n, offsets=tuple(x[0] - x))
+    isol = jax.jit(lambda pp, uu: simulate(InplaneModel(), pp, uu, DT))(ip.validate(), ui)
+    assert float(jnp.max(jnp.abs(sol.out["pitch_rate"]))) > 1e-3  # the obstacle was hit
+    assert float(jnp.max(jnp.abs(sol.out["roll_rate"]))) < 1e-12
+    assert float(jnp.max(jnp.abs(sol.out["roll"]))) < 1e-14
+    for key in ("z", "pitch", "hull_acc"):
+        a, b = np.asarray(sol.out[key]), np.asarray(isol.out[key])
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), key
+
+
+# ------------------------------------------------------------------ static equilibrium
+@pytest.mark.parametrize("config", PLATFORM_CONFIGS)
+def test_static_equilibrium_by_hand(config):
+    p = platform_preset(config)
+    st = jax.jit(MODEL.prepare)(p).static
+    g, n = p.gravity, p.n_wheels
+    load = np.asarray(st.wheel_load)
+    total = (p.sprung_mass + 2 * n * p.unsprung_mass) * g
+    np.testing.assert_allclose(load.sum(), total, rtol=1e-10)  # vertical balance
+    x = np.asarray(p.stations)
+    # moment about the CG: pad loads vs wheel weights (track forces are internal)
+    np.testing.assert_allclose((load * x).sum(), (p.unsprung_mass * g * x).sum() * 2,
+                               atol=1e-7 * total)
+    np.testing.assert_allclose(load[0], load[1], rtol=1e-10)  # left = right
+    assert abs(float(st.phi)) < 1e-12
+    # each element's static force from its formula in numpy: F = M(alpha) / (R cos alpha)
+    f = np.asarray(st.travel)
+    for i, s in enumerate(p.springs):
+        r, a0 = s.arm.arm_length, s.arm.alpha_rebound
+        alpha = np.arcsin(np.sin(a0) + f[:, i] / r)
+        force = s.total_stiffness * (alpha - a0) / (r * np.cos(alpha))
+        np.testing.assert_allclose(np.asarray(st.suspension_force)[:, i], force, rtol=1e-10)
+    assert np.all(load > 0.0)
+
+
+# ------------------------------------------------------------------ hysteresis
+def _pack(**kw):
+    arm = RotaryArm(0.3, -40 * DEG, 20 * DEG)
+    base = dict(spring_stiffness=1000.0, spring_friction=20.0, transition_angle=0.5 * DEG,
+                arm=arm, rate_width=1e-3)
+    return SpringPack(**(base | kw)).validate()
+
+
+def _loop_energy(pack, amp, w, a_m=-25 * DEG):
+    """Work of the pack torque over the 4th cycle of alpha = a_m + A sin(w t), integrated
+    by solve_ivp (DOP853), independent of our RK4; the backbone's work per cycle is 0."""
+    arm = pack.arm
+    rate = jax.jit(lambda f, fd, h: pack.hysteresis_rate(f, fd, h))
+
+    def rhs(t, y):
+        a, ad = a_m + amp * np.sin(w * t), amp * w * np.cos(w * t)
+        f = arm.arm_length * (np.sin(a) - np.sin(arm.alpha_rebound))
+        fd = arm.arm_length * np.cos(a) * ad
+        return [float(rate(f, fd, y[0])), y[0] * ad]  # h and the work integral of h dalpha
+
+    period = 2 * math.pi / w
+    sol = solve_ivp(rhs, (0, 4 * period), [0.0, 0.0], method="DOP853", rtol=1e-10,
+                    atol=1e-10, dense_output=True)
+    return sol.sol(4 * period)[1] - sol.sol(3 * period)[1]
+
+
+@pytest.mark.parametrize("amp_deg", [1.0, 4.0])
+def test_pack_hysteresis_energy_per_cycle(amp_deg):
+    """The loop energy converges to the closed-form Dahl value as the rate width -> 0
+    (smooth_abs biases |alpha'| by -omega_eps, so the error is O(omega_eps / mean|alpha'|)),
+    and the closed form tends to the Coulomb value 4 M_c A for A >> alpha_c."""
+    amp, w = amp_deg * DEG, 2 * math.pi * 1.5
+    errs = []
+    for width in (1e-3, 1e-4):
+        pack = _pack(rate_width=width)
+        e_ref = dahl_loop_energy(amp, pack.friction_torque, pack.transition_angle)
+        errs.append(abs(_loop_energy(pack, amp, w) / e_ref - 1.0))
+        mean_rate = 2 * amp * w / math.pi
+        assert errs[-1] < 0.5 * width / mean_rate
+    assert errs[1] < 0.2 * errs[0]
+    coulomb = 4 * pack.friction_torque * amp
+    assert e_ref < coulomb and (coulomb - e_ref) / coulomb < pack.transition_angle / amp
+
+
+def test_gradients_through_hysteresis_match_finite_differences():
+    """Platform level: d(objective)/d(pack friction) by forward mode through the static
+    solve and 0.12 s of kicked motion with slipping packs, against central differences
+    (float64, rtol 1e-5). (The pre-sliding angle's derivative: the element test below.)"""
+    p0 = _small()
+    y0 = _kicked(p0)
+    u = _flat(p0, 60)
+
+    def objective(fric):
+        p = _set_pack(p0, fric, p0.springs[0].transition_angle)
+        sol = simulate(MODEL, p, u, DT, y0=y0, outputs=("roll_rate", "hull_acc", "hysteresis"))
+        slip = jnp.max(jnp.abs(sol.out["hysteresis"][:, :, 0])) / p.springs[0].friction_torque
+        return jnp.sum(sol.out["roll_rate"] ** 2) + 1e-2 * jnp.sum(sol.out["hull_acc"] ** 2), slip
+
+    fr = float(p0.springs[0].spring_friction)
+    val_jvp = jax.jit(lambda x: jax.jvp(objective, (x,), (jnp.ones_like(x),)))
+    (_, slip), (grad, _) = val_jvp(jnp.asarray(fr))
+    assert float(slip) > 0.6  # the friction torque reached most of M_c: the packs slipped
+    assert np.isfinite(float(grad)) and float(grad) != 0.0
+    h = 1e-4 * fr
+    fd = (val_jvp(jnp.asarray(fr + h))[0][0] - val_jvp(jnp.asarray(fr - h))[0][0]) / (2 * h)
+    np.testing.assert_allclose(float(grad), float(fd), rtol=1e-5)
+
+
+def test_reverse_mode_through_the_pack_loop():
+    """Element level, reverse mode: jax.grad of the RK4 loop energy with respect to the
+    friction torque and pre-sliding angle equals the closed form's derivative."""
+    amp, w, n = 2.0 * DEG, 2 * math.pi * 1.5, 4000
+    dt = 4 * (2 * math.pi / w) / n
+    t = dt * np.arange(n + 1)
+
+    def energy(theta):
+        pack = dataclasses.replace(_pack(rate_width=1e-6), spring_friction=theta[0],
+                                   transition_angle=theta[1])
+        arm = pack.arm
+        a = -25 * DEG + amp * jnp.sin(w * t)
+        ad = amp * w * jnp.cos(w * t)
+        f = arm.arm_length * (jnp.sin(a) - jnp.sin(arm.alpha_rebound))
+        fd = arm.arm_length * jnp.cos(a) * ad
+
+        def step(carry, k):  # Heun on h, trapezoid on the work (last cycle only)
+            h, e = carry
+            k1 = pack.hysteresis_rate(f[k], fd[k], h)
+            k2 = pack.hysteresis_rate(f[k + 1], fd[k + 1], h + dt * k1)
+            h1 = h + 0.5 * dt * (k1 + k2)
+            last = (k >= 3 * n // 4).astype(h.dtype)
+            return (h1, e + last * 0.5 * (h * ad[k] + h1 * ad[k + 1]) * dt), None
+
+        (_, e), _ = jax.lax.scan(step, (jnp.zeros(()), jnp.zeros(())), jnp.arange(n))
+        return e
+
+    th = jnp.array([20.0, 0.5 * DEG])
+    g = np.asarray(jax.jit(jax.grad(energy))(th))
+    ref = lambda x: dahl_loop_energy(amp, 15 * x[0], x[1])
+    for k in range(2):
+        h = np.zeros(2)
+        h[k] = 1e-5 * float(th[k])
+        fd = (ref(np.asarray(th) + h) - ref(np.asarray(th) - h)) / (2 * h[k])
+        np.testing.assert_allclose(g[k], fd, rtol=2e-3)
+
+
+def _set_pack(p, fric, trans):
+    springs = tuple(dataclasses.replace(s, spring_friction=fric, transition_angle=trans)
+                    if isinstance(s, SpringPack) else s for s in p.springs)
+    return dataclasses.replace(p, springs=springs)
+
+
+# ------------------------------------------------------------------ validation
+def test_bad_configuration_inputs_rejected(tmp_path):
+    with pytest.raises(ValueError, match="config = 'turbo'.*allowed: basic"):
+        platform_preset("turbo")
+    p = platform_preset("basic")
+    with pytest.raises(ValueError, match="springs has 6 entries; allowed: a tuple of 7"):
+        dataclasses.replace(p, springs=p.springs[:6]).validate()
+    with pytest.raises(ValueError, match=r"springs\[2\] is a WheelDamper"):
+        dataclasses.replace(p, springs=p.springs[:2] + (p.dampers[0],) + p.springs[3:]).validate()
+    with pytest.raises(ValueError, match="stations.*strictly decreasing"):
+        dataclasses.replace(p, stations=p.stations[::-1]).validate()
+    with pytest.raises(ValueError, match="track_gauge = -1.0 m.*> 0"):
+        dataclasses.replace(p, track_gauge=-1.0).validate()
+    with pytest.raises(ValueError, match="spring_friction = -1.0 N m.*>= 0"):
+        _pack(spring_friction=-1.0)
+    with pytest.raises(ValueError, match="n_springs = 0"):
+        _pack(n_springs=0)
+    with pytest.raises(ValueError, match="stiffness = 0.0 N m/rad"):
+        TorsionBar(0.0, p.springs[0].arm).validate()
+    with pytest.raises(ValueError, match="arm.alpha_bump.*out of range"):
+        RotaryArm(0.3, 0.2, 0.1).validate()
+    with pytest.raises(ValueError, match="knee_velocity = 0.0 m/s"):
+        WheelDamper(1e4, 1e3, 0.0).validate()
+    from trackjax.presets import PRESET_DIR
+
+    text = (PRESET_DIR / "seed002_2s1.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('springs = ["bar", "bar"', 'springs = ["coil", "bar"', 1))
+    with pytest.raises(ValueError, match=r"config.basic.springs\[0\] = 'coil'.*allowed: bar"):
+        platform_preset("basic", name=str(bad))
+    bad.write_text(text.replace("hull_mass = 6700.0", "hull_mass = -6700.0", 1))
+    with pytest.raises(ValueError, match="config.hull_mass = -6700.0 kg"):
+        platform_preset("basic", name=str(bad))
+
+
+# ------------------------------------------------------------------ solve_ivp
+def test_agrees_with_solve_ivp_short_run():
+    """RK4 (dt = 1 ms) against DOP853 on the nonlinear model with hysteresis, dampers and
+    constant-tension tracks (3-axle platform, packs on axles 1 and 3), flat road, kicked
+    start, 0.2 s."""
+    p = _small("first_modernised")
+    prep = MODEL.prepare(p)
+    y0 = _kicked(p)
+    n, dt = 200, 1e-3
+    sol = jax.jit(lambda pp, uu: simulate(MODEL, pp, uu, dt, y0=y0))(p, _flat(p, n))
+    flat0, unravel = jax.flatten_util.ravel_pytree(y0)
+    zero = jnp.zeros((2, p.n_wheels))
+    u = RoadInput(q=zero, qdot=zero)
+    vf = jax.jit(lambda v: jax.flatten_util.ravel_pytree(
+        MODEL.vector_field(0.0, unravel(v), (prep, u)))[0])
+    ref = solve_ivp(lambda t, v: np.asarray(vf(jnp.asarray(v))), (0.0, n * dt),
+                    np.asarray(flat0), method="DOP853", rtol=1e-10, atol=1e-12)
+    ours = np.asarray(jax.flatten_util.ravel_pytree(sol.y_final)[0])
+    yr = ref.y[:, -1]
+    for name, i in (("z", 0), ("vz", 1), ("phi", 4), ("vphi", 5)):
+        assert abs(ours[i] - yr[i]) <= 1e-6 * max(abs(yr[i]), 1e-3), name
+    h = slice(6 + 4 * p.n_wheels, None)  # hysteresis block (after the 6 hull scalars, w, vw)
+    np.testing.assert_allclose(ours[h], yr[h], atol=1e-5 * np.max(np.abs(yr[h])))
