@@ -16,9 +16,11 @@ from scipy.integrate import solve_ivp
 
 from trackjax.road import RoadInput, triangular_obstacle_profile, wheel_inputs
 from trackjax.simulate import simulate
+from trackjax.studies import seed002
 from trackjax.vehicles.inplane import InplaneModel, InplaneParams
 from trackjax.vehicles.platform import (
     PLATFORM_CONFIGS,
+    AxleSet,
     PlatformModel,
     platform_inputs,
     platform_preset,
@@ -32,21 +34,25 @@ from trackjax.vehicles.suspension import (
     dahl_loop_energy,
 )
 
+_ARM = RotaryArm(0.30, -40.0 * DEG, 20.0 * DEG)
+_PACK = SpringPack(spring_stiffness=968.3, spring_friction=20.66, transition_angle=0.5 * DEG,
+                   arm=_ARM, rate_width=0.01)
+_DAMPER = WheelDamper(20000.0, 4000.0, 0.10)
 MODEL = PlatformModel()
 DT = 2e-3
 _INITIAL = jax.jit(MODEL.initial_state)
 
 
-def _small(config="second_modernised", kinds=("pack", "bar", "pack")):
-    """A 3-axle platform from the preset's components (stations 1, 4, 7; dampers at the
-    ends): the same code path as the 7-axle one, with a fraction of its compile time."""
+def _small(config="second_modernised", kinds=("pack", "bar", "pack"), dampers=True):
+    """A 3-axle platform from the preset's elements (stations 1, 4, 7; dampers at the
+    ends): the same code path as the 7-axle one, with a smaller static solve."""
     p = platform_preset(config)
-    bar = TorsionBar(p.springs[0].total_stiffness, p.springs[0].arm) \
-        if isinstance(p.springs[0], SpringPack) else p.springs[0]
-    pack = platform_preset("second_modernised").springs[0]
-    springs = tuple(pack if k == "pack" else bar for k in kinds)
-    return dataclasses.replace(p, stations=p.stations[::3], springs=springs,
-                               dampers=(p.dampers[0], None, p.dampers[-1])).validate()
+    bar = TorsionBar(platform_preset("basic").axles.spring.spring_stiffness[0].item(),
+                     _ARM)
+    springs = tuple(_PACK if k == "pack" else bar for k in kinds)
+    damp = (_DAMPER, None, _DAMPER) if dampers else (None,) * 3
+    return dataclasses.replace(p, stations=p.stations[::3],
+                               axles=AxleSet.from_elements(springs, damp)).validate()
 
 
 def _kicked(p, vz=0.15, vphi=0.08, vtheta=-0.05):
@@ -66,7 +72,7 @@ def _flat(p, n_steps):
 def test_symmetric_obstacle_no_roll_and_equals_inplane():
     """Identical tracks + obstacle under both: roll stays 0 and bounce/pitch equal the
     in-plane model with sides = 2 built from the same components (bars, contact, track)."""
-    p = dataclasses.replace(_small("basic", ("bar",) * 3), dampers=(None,) * 3)
+    p = _small("basic", ("bar",) * 3, dampers=False)
     n = 300
     v = 3.8 / 3.6
     x = np.asarray(p.stations)
@@ -75,7 +81,8 @@ def test_symmetric_obstacle_no_roll_and_equals_inplane():
     sol = jax.jit(lambda pp, uu: simulate(MODEL, pp, uu, DT))(p, u)
     ip = InplaneParams(sprung_mass=p.sprung_mass, pitch_inertia=p.pitch_inertia,
                        unsprung_mass=p.unsprung_mass, stations=p.stations, driver_station=0.0,
-                       suspension=p.springs[0], contact=p.contact, track=p.track, sides=2)
+                       suspension=TorsionBar(p.axles.spring.spring_stiffness[0].item(), _ARM),
+                       contact=p.contact, track=p.track, sides=2)
     ui = wheel_inputs(z, 0.002, v, DT, n, offsets=tuple(x[0] - x))
     isol = jax.jit(lambda pp, uu: simulate(InplaneModel(), pp, uu, DT))(ip.validate(), ui)
     assert float(jnp.max(jnp.abs(sol.out["pitch_rate"]))) > 1e-3  # the obstacle was hit
@@ -103,11 +110,15 @@ def test_static_equilibrium_by_hand(config):
     assert abs(float(st.phi)) < 1e-12
     # each element's static force from its formula in numpy: F = M(alpha) / (R cos alpha)
     f = np.asarray(st.travel)
-    for i, s in enumerate(p.springs):
-        r, a0 = s.arm.arm_length, s.arm.alpha_rebound
-        alpha = np.arcsin(np.sin(a0) + f[:, i] / r)
-        force = s.total_stiffness * (alpha - a0) / (r * np.cos(alpha))
-        np.testing.assert_allclose(np.asarray(st.suspension_force)[:, i], force, rtol=1e-10)
+    sp = p.axles.spring
+    r, a0, k = (np.asarray(v) for v in (sp.arm.arm_length, sp.arm.alpha_rebound,
+                                         sp.spring_stiffness))
+    alpha = np.arcsin(np.sin(a0) + f / r)
+    force = k * (alpha - a0) / (r * np.cos(alpha))
+    np.testing.assert_allclose(np.asarray(st.suspension_force), force, rtol=1e-10)
+    kinds = p.axles.kinds()
+    assert kinds.count("pack") == {"basic": 0, "first_modernised": 1,
+                                   "second_modernised": 7}[config]
     assert np.all(load > 0.0)
 
 
@@ -164,12 +175,12 @@ def test_gradients_through_hysteresis_match_finite_differences():
     u = _flat(p0, 60)
 
     def objective(fric):
-        p = _set_pack(p0, fric, p0.springs[0].transition_angle)
+        p = seed002.pack_variant(p0, spring_friction=fric)
         sol = simulate(MODEL, p, u, DT, y0=y0, outputs=("roll_rate", "hull_acc", "hysteresis"))
-        slip = jnp.max(jnp.abs(sol.out["hysteresis"][:, :, 0])) / p.springs[0].friction_torque
+        slip = jnp.max(jnp.abs(sol.out["hysteresis"][:, :, 0])) / fric
         return jnp.sum(sol.out["roll_rate"] ** 2) + 1e-2 * jnp.sum(sol.out["hull_acc"] ** 2), slip
 
-    fr = float(p0.springs[0].spring_friction)
+    fr = float(p0.axles.spring.spring_friction[0])
     val_jvp = jax.jit(lambda x: jax.jvp(objective, (x,), (jnp.ones_like(x),)))
     (_, slip), (grad, _) = val_jvp(jnp.asarray(fr))
     assert float(slip) > 0.6  # the friction torque reached most of M_c: the packs slipped
@@ -216,21 +227,17 @@ def test_reverse_mode_through_the_pack_loop():
         np.testing.assert_allclose(g[k], fd, rtol=2e-3)
 
 
-def _set_pack(p, fric, trans):
-    springs = tuple(dataclasses.replace(s, spring_friction=fric, transition_angle=trans)
-                    if isinstance(s, SpringPack) else s for s in p.springs)
-    return dataclasses.replace(p, springs=springs)
-
-
 # ------------------------------------------------------------------ validation
 def test_bad_configuration_inputs_rejected(tmp_path):
     with pytest.raises(ValueError, match="config = 'turbo'.*allowed: basic"):
         platform_preset("turbo")
     p = platform_preset("basic")
-    with pytest.raises(ValueError, match="springs has 6 entries; allowed: a tuple of 7"):
-        dataclasses.replace(p, springs=p.springs[:6]).validate()
+    with pytest.raises(ValueError, match="axles has 3 entries; allowed: 7"):
+        dataclasses.replace(p, axles=_small().axles).validate()
     with pytest.raises(ValueError, match=r"springs\[2\] is a WheelDamper"):
-        dataclasses.replace(p, springs=p.springs[:2] + (p.dampers[0],) + p.springs[3:]).validate()
+        AxleSet.from_elements((_PACK, _PACK, _DAMPER), (None,) * 3)
+    with pytest.raises(ValueError, match="two tuples of equal length"):
+        AxleSet.from_elements((_PACK, _PACK), (None,) * 3)
     with pytest.raises(ValueError, match="stations.*strictly decreasing"):
         dataclasses.replace(p, stations=p.stations[::-1]).validate()
     with pytest.raises(ValueError, match="track_gauge = -1.0 m.*> 0"):
@@ -240,7 +247,7 @@ def test_bad_configuration_inputs_rejected(tmp_path):
     with pytest.raises(ValueError, match="n_springs = 0"):
         _pack(n_springs=0)
     with pytest.raises(ValueError, match="stiffness = 0.0 N m/rad"):
-        TorsionBar(0.0, p.springs[0].arm).validate()
+        TorsionBar(0.0, _ARM).validate()
     with pytest.raises(ValueError, match="arm.alpha_bump.*out of range"):
         RotaryArm(0.3, 0.2, 0.1).validate()
     with pytest.raises(ValueError, match="knee_velocity = 0.0 m/s"):

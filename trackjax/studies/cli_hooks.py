@@ -1,4 +1,4 @@
-"""``trackjax reproduce seed001 | seed000 | halfcar``: subcommands of the in-plane studies.
+"""``trackjax reproduce seed001 | seed000 | seed002 | halfcar``: study subcommands.
 
 The lead wires them into trackjax/cli.py with ``add_subcommands(repsub)``, where
 ``repsub`` is the sub-parser group of ``trackjax reproduce``. Options are validated by
@@ -74,8 +74,22 @@ def _cmd_halfcar(args) -> int:
     return 0
 
 
+def _cmd_seed002(args) -> int:
+    _start_jax()
+    from trackjax.studies import seed002
+
+    cfg = seed002.small_config() if args.small else seed002.Config(dt=args.dt)
+    res = seed002.run(config=cfg, progress=lambda m: print(m, flush=True),
+                      sensitivity=not (args.small or args.no_sensitivity))
+    for c in res["claims"]:
+        print(f"[{c['verdict']}] {c['claim']}: {c['ours']}")
+    for path in seed002.write(res, Path(args.out)):
+        print(f"written: {path}")
+    return 0
+
+
 def add_subcommands(repsub) -> None:
-    """Register seed001, seed000 and halfcar under ``trackjax reproduce``."""
+    """Register seed001, seed000, seed002 and halfcar under ``trackjax reproduce``."""
     s1 = repsub.add_parser("seed001", help="tracked vehicle ride safety: sweeps of tube "
                            "diameter, charge and tensioner pressure (Figs. 8-14)")
     s1.add_argument("--seeds", type=_number("--seeds", integer=True, minimum=2, open_lo=False),
@@ -95,6 +109,15 @@ def add_subcommands(repsub) -> None:
     s0.add_argument("--small", action="store_true", help="tiny size (smoke test)")
     s0.add_argument("--out", default="docs")
     s0.set_defaults(func=_cmd_seed000)
+
+    s2 = repsub.add_parser("seed002", help="2S1 platform: torsion bars vs spiral-spring packs "
+                           "over a one-sided obstacle, absorbed power / RCAP, claims table")
+    s2.add_argument("--dt", type=_number("--dt"), default=1e-3, help="[s]")
+    s2.add_argument("--no-sensitivity", action="store_true",
+                    help="skip the runs with alternative spring-pack estimates")
+    s2.add_argument("--small", action="store_true", help="tiny size (smoke test)")
+    s2.add_argument("--out", default="docs")
+    s2.set_defaults(func=_cmd_seed002)
 
     hc = repsub.add_parser("halfcar", help="in-plane model against the half-car drop rig")
     hc.add_argument("--data", default=None, help="half_car_rig folder "

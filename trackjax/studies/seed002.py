@@ -37,14 +37,14 @@ from trackjax.vehicles.platform import (
     platform_preset,
     wheel_envelope,
 )
-from trackjax.vehicles.suspension import DEG, SpringPack, pack_stiffness_for_frequency
+from trackjax.vehicles.suspension import DEG, RotaryArm, pack_stiffness_for_frequency
 
 LABELS = {"basic": "basic", "first_modernised": "first modernised",
           "second_modernised": "second modernised"}
 OUTPUTS = ("hull_acc", "pitch_rate", "roll_rate", "travel", "hysteresis", "wheel_force",
            "tension")
 CLAIM_RULES = {
-    "much_lower": 0.5,  # RCAP(end) below this = "much lower" than basic; 0.5-0.9 partly
+    "much_lower": 0.5,  # CAP/CAP_basic at the same T below this = "much lower"; < 0.9 partly
     "pitch_band_deg_s": (1.5, 6.0),  # "about 3 deg/s"
     "similar_ratio": 1.5,  # max/min of the pitch-rate peaks for "similar"
     "basic_band_hz": (0.7, 1.3),  # "about 1 Hz"
@@ -111,10 +111,12 @@ def build_inputs(params, config: Config):
 
 
 def pack_variant(params, **fields):
-    """params with every SpringPack's fields replaced (sensitivity runs)."""
-    springs = tuple(dataclasses.replace(s, **fields) if isinstance(s, SpringPack) else s
-                    for s in params.springs)
-    return dataclasses.replace(params, springs=springs).validate()
+    """params with the stacked pack fields (AxleSet.spring, pack totals) replaced on the
+    spring-pack axles only (sensitivity runs; works on traced values)."""
+    ax = params.axles
+    vals = {k: jnp.where(ax.is_pack > 0.5, v, getattr(ax.spring, k)) for k, v in fields.items()}
+    return dataclasses.replace(params, axles=dataclasses.replace(
+        ax, spring=dataclasses.replace(ax.spring, **vals)))
 
 
 SENSITIVITY = {
@@ -180,8 +182,11 @@ def _dominant_freq(f, pxx, band):
 def magnitude_check(config_name="basic"):
     """Torsion-bar magnitude against the hull mass (docs/seed002.md)."""
     p = platform_preset(config_name)
-    bar = next(s for s in p.springs if not isinstance(s, SpringPack))
-    arm, k = bar.arm, float(bar.stiffness)
+    i = p.axles.kinds().index("bar")
+    sp = p.axles.spring
+    arm = RotaryArm(*(float(getattr(sp.arm, f)[i]) for f in ("arm_length", "alpha_rebound",
+                                                              "alpha_bump")))
+    k = float(sp.spring_stiffness[i])
     out = {}
     for label, scale in (("as_printed", 1.0), ("times_10", 10.0)):
         for cfg in ("basic", "first_modernised"):
@@ -309,11 +314,13 @@ def claims(runs):
                                                 f2["acc_rms_after_hit"]),
         "verdict": _verdict(ok_peak and ok_rms and order, ok_peak or ok_rms)})
     lim = CLAIM_RULES["much_lower"]
-    r1, r2 = f1["rcap_end"], f2["rcap_end"]
+    r1, r2 = f1["cap_end_w"] / b["cap_end_w"], f2["cap_end_w"] / b["cap_end_w"]
     rows.append({
         "claim": "absorbed power of both modernised models much lower than basic (Fig. 10b)",
-        "ours": f"RCAP at the end: basic {b['rcap_end']:.3f}, first {r1:.3f}, second {r2:.3f} "
-                f"(much lower: < {lim}); CAP basic {b['cap_end_w']:.3g} W",
+        "ours": f"CAP(T) / CAP_basic(T) at the end of the record: first {r1:.3f}, second "
+                f"{r2:.3f} (much lower: < {lim}); RCAP(T) = CAP/CAP_max,basic: basic "
+                f"{b['rcap_end']:.3f}, first {f1['rcap_end']:.3f}, second {f2['rcap_end']:.3f}; "
+                f"CAP basic {b['cap_end_w']:.3g} W",
         "verdict": _verdict(r1 < lim and r2 < lim, min(r1, r2) < 0.9)})
     rolls = {k: runs[k]["roll_rate_peak_deg_s"] for k in runs}
     rrms = {k: runs[k]["roll_rate_rms_deg_s"] for k in runs}

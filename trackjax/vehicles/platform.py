@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from trackjax._validate import check_choice, check_positive
+from trackjax._validate import check_choice, check_nonnegative, check_positive
 from trackjax.road import RoadInput, wheel_inputs
 from trackjax.vehicles import track as trk
 from trackjax.vehicles.suspension import (
@@ -60,12 +60,101 @@ __all__ = [
     "platform_inputs",
     "wheel_envelope",
     "platform_preset",
+    "AxleSet",
     "PLATFORM_CONFIGS",
 ]
 
 G = 9.81
 PLATFORM_CONFIGS = ("basic", "first_modernised", "second_modernised")
 _SPRINGS = (TorsionBar, SpringPack)
+
+
+@dataclasses.dataclass(frozen=True)
+class AxleSet:
+    """The N axles' suspension elements stacked into arrays (one element per axle, the same
+    on both sides), so that the physics is written once over the wheel axis and every
+    choice of elements has one pytree structure (one compilation; DESIGN.md item 11).
+
+    spring: SpringPack with (N,) array fields and n_springs = 1 (pack totals; a torsion
+      bar is a pack with zero friction, whose friction state stays exactly 0);
+    damper: WheelDamper with (N,) array fields; damper_on: (N,) 1.0 where the axle has a
+      damper, else 0.0; is_pack: (N,) 1.0 for spring-pack axles (bookkeeping only).
+    Build it with :meth:`from_elements`.
+    """
+
+    spring: SpringPack
+    damper: WheelDamper
+    damper_on: jax.Array
+    is_pack: jax.Array
+
+    @classmethod
+    def from_elements(cls, springs, dampers):
+        """springs: tuple of N TorsionBar / SpringPack; dampers: N WheelDamper or None."""
+        if not isinstance(springs, tuple) or not isinstance(dampers, tuple) or (
+                len(springs) != len(dampers)):
+            raise ValueError(f"springs ({springs!r}) and dampers ({dampers!r}); allowed: two "
+                             "tuples of equal length (one entry per axle)")
+        for name, seq, kinds in (("springs", springs, _SPRINGS),
+                                 ("dampers", dampers, (WheelDamper, type(None)))):
+            for i, el in enumerate(seq):
+                if not isinstance(el, kinds):
+                    allowed = " or ".join(k.__name__ for k in kinds)
+                    raise ValueError(f"{name}[{i}] is a {type(el).__name__}; allowed: {allowed}")
+                if el is not None:
+                    el.validate()
+        ref = next((d for d in dampers if d is not None), WheelDamper(1.0, 0.0, 1.0))
+        stack = lambda vals: jnp.asarray(np.asarray(vals, dtype=float))
+        pack = [isinstance(s, SpringPack) for s in springs]
+        spring = SpringPack(
+            spring_stiffness=stack([s.total_stiffness for s in springs]),
+            spring_friction=stack([s.friction_torque if k else 0.0
+                                   for s, k in zip(springs, pack, strict=True)]),
+            transition_angle=stack([s.transition_angle if k else 1.0
+                                    for s, k in zip(springs, pack, strict=True)]),
+            rate_width=stack([s.rate_width if k else 1.0
+                              for s, k in zip(springs, pack, strict=True)]),
+            arm=RotaryArm(*(stack([getattr(s.arm, f) for s in springs]) for f in
+                            ("arm_length", "alpha_rebound", "alpha_bump"))),
+            free_angle=stack([s._free() for s in springs]), n_springs=1)
+        damper = WheelDamper(*(stack([getattr(ref if d is None else d, f.name) for d in dampers])
+                               for f in dataclasses.fields(WheelDamper)))
+        return cls(spring=spring, damper=damper,
+                   damper_on=stack([d is not None for d in dampers]), is_pack=stack(pack))
+
+    @property
+    def n_axles(self) -> int:
+        return int(np.shape(self.damper_on)[0])
+
+    def kinds(self):
+        return tuple("pack" if v > 0.5 else "bar" for v in np.asarray(self.is_pack))
+
+    def validate(self):
+        n = self.n_axles
+        leaves = jax.tree_util.tree_leaves(self)
+        if any(np.shape(v) != (n,) for v in leaves):
+            raise ValueError(f"axles: every field must have shape ({n},) (one value per axle)")
+        sp = self.spring
+        check_positive("axles.spring.spring_stiffness", sp.spring_stiffness, "N m/rad")
+        check_nonnegative("axles.spring.spring_friction", sp.spring_friction, "N m")
+        check_positive("axles.spring.transition_angle", sp.transition_angle, "rad")
+        check_positive("axles.spring.rate_width", sp.rate_width, "rad/s")
+        check_positive("axles.spring.arm.arm_length", sp.arm.arm_length, "m")
+        check_positive("axles.damper.knee_velocity", self.damper.knee_velocity, "m/s")
+        check_nonnegative("axles.damper.low_speed_damping", self.damper.low_speed_damping)
+        return self
+
+    def forces(self, f, fdot, h):
+        """Wheel forces and friction-state rates, shapes of f (..., N)."""
+        force = self.spring.wheel_force(f, fdot, h) + self.damper_on * self.damper.wheel_force(
+            f, fdot)
+        return force, self.spring.hysteresis_rate(f, fdot, h)
+
+    def travel_guess(self, load):
+        return self.spring.travel_guess(load)
+
+
+jax.tree_util.register_dataclass(
+    AxleSet, data_fields=[f.name for f in dataclasses.fields(AxleSet)], meta_fields=[])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,8 +165,8 @@ class PlatformParams:
     [kg m^2] (about the CG); unsprung_mass: m_u per road wheel [kg];
     stations: x_i of the road wheels from the CG, forward positive, strictly decreasing
       [m], shape (N,); track_gauge: b, lateral distance of the track centre lines [m];
-    springs: tuple of N elements (TorsionBar or SpringPack), one per axle, both sides;
-    dampers: tuple of N entries, WheelDamper or None, one per axle, both sides;
+    axles: AxleSet, the suspension element (+ damper) of each axle, both sides
+      (``AxleSet.from_elements(springs, dampers)``);
     contact: track.ContactParams (per wheel); track: track.TrackParams (each side) or None;
     gravity: g [m/s^2].
     """
@@ -88,8 +177,7 @@ class PlatformParams:
     unsprung_mass: float
     stations: jax.Array
     track_gauge: float
-    springs: tuple
-    dampers: tuple
+    axles: AxleSet
     contact: trk.ContactParams
     track: object = None
     gravity: float = G
@@ -112,18 +200,10 @@ class PlatformParams:
             k = int(np.argmax(np.diff(x) >= 0.0)) + 1
             raise ValueError(f"stations[{k}] = {x[k]!r} m is not behind stations[{k - 1}] = "
                              f"{x[k - 1]!r} m; allowed: strictly decreasing (front first)")
-        n = x.size
-        for name, seq, kinds in (("springs", self.springs, _SPRINGS),
-                                 ("dampers", self.dampers, (WheelDamper, type(None)))):
-            if not isinstance(seq, tuple) or len(seq) != n:
-                raise ValueError(f"{name} has {len(seq) if isinstance(seq, tuple) else seq!r} "
-                                 f"entries; allowed: a tuple of {n} (one per axle)")
-            for i, el in enumerate(seq):
-                if not isinstance(el, kinds):
-                    allowed = " or ".join(k.__name__ for k in kinds)
-                    raise ValueError(f"{name}[{i}] is a {type(el).__name__}; allowed: {allowed}")
-                if el is not None:
-                    el.validate()
+        if self.axles.n_axles != x.size:
+            raise ValueError(f"axles has {self.axles.n_axles} entries; allowed: {x.size} "
+                             "(one per station)")
+        self.axles.validate()
         self.contact.validate()
         if self.track is not None:
             self.track.validate()
@@ -175,24 +255,11 @@ def _lateral(p):
     return jnp.stack([b, -b])[:, None] * jnp.ones((1, p.n_wheels))
 
 
-def _suspension(p, f, fd, h):
-    """Element forces and hysteresis rates, (2, N): one element (+ damper) per axle."""
-    forces, rates = [], []
-    for i, (spring, damper) in enumerate(zip(p.springs, p.dampers, strict=True)):
-        fi, fdi, hi = f[:, i], fd[:, i], h[:, i]
-        force = spring.wheel_force(fi, fdi, hi)
-        if damper is not None:
-            force = force + damper.wheel_force(fi, fdi)
-        forces.append(force)
-        rates.append(spring.hysteresis_rate(fi, fdi, hi))
-    return jnp.stack(forces, axis=1), jnp.stack(rates, axis=1)
-
-
 def _loads(p, y, q, qd, l_st, t_fixed=None):
     x, yl = p.stations, _lateral(p)
     f = y.w - y.z - x * y.theta - yl * y.phi
     fd = y.vw - y.vz - x * y.vtheta - yl * y.vphi
-    fs, dh = _suspension(p, f, fd, y.h)
+    fs, dh = p.axles.forces(f, fd, y.h)
     delta = q - y.w
     fc = trk.contact_force(p.contact, delta, qd - y.vw)
     if p.track is None:
@@ -251,7 +318,7 @@ def _solve_static(p, q, x0, l_st, t_fixed, n_steps):
 def _guess(p, q):
     n = p.n_wheels
     load = p.sprung_mass * p.gravity / (2 * n)
-    f0 = jnp.stack([s.travel_guess(load) for s in p.springs])
+    f0 = p.axles.travel_guess(load)
     w = q - (load + p.unsprung_mass * p.gravity) / p.contact.pad_stiffness
     r = jnp.mean(w, axis=0) - f0
     x = p.stations
@@ -396,6 +463,7 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
     springs = tuple(bar if k == "bar" else pack for k in kinds)
     damper = WheelDamper(**_notes_off(data["damper"]))
     dampers = tuple(damper if i in (0, n - 1) else None for i in range(n))
+    axles = AxleSet.from_elements(springs, dampers)
     length = float(veh["ground_contact_length"])
     stations = 0.5 * length - length * np.arange(n) / (n - 1) - float(cfg["cg_forward"])
     box = (veh["hull_length"], veh["hull_width"], veh["hull_height"])
@@ -417,6 +485,6 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
         roll_inertia=m * (box[1] ** 2 + box[2] ** 2) / 12.0,
         unsprung_mass=float(veh["unsprung_mass"]),
         stations=jnp.asarray(stations, dtype=jnp.result_type(float)),
-        track_gauge=float(veh["track_gauge"]), springs=springs, dampers=dampers,
+        track_gauge=float(veh["track_gauge"]), axles=axles,
         contact=trk.ContactParams(**_notes_off(data["contact"])), track=track, gravity=g)
     return dataclasses.replace(params, **overrides).validate()

@@ -1,0 +1,73 @@
+"""Write notebooks/platform_2s1.ipynb (source of truth for its cells).
+
+    python scripts/make_platform_notebook.py
+
+The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduced size
+(seed002.small_config: 0.5 s before and after the obstacle, dt = 2 ms).
+"""
+
+from pathlib import Path
+
+import nbformat as nbf
+
+NB = Path(__file__).resolve().parents[1] / "notebooks"
+
+CELLS = [
+    "md:# 2S1 tracked platform: torsion bars vs spiral-spring packs (seed 002)\n\n"
+    "`trackjax.vehicles.platform` (hull bounce + pitch + roll on two tracks of 7 road wheels) "
+    "with the elements of `trackjax.vehicles.suspension`: linear torsion bars, logarithmic "
+    "spiral-spring packs with Dahl friction hysteresis, lever dampers on axles 1 and 7. "
+    "Three configurations cross a 142 x 71 mm triangular obstacle under the right track at "
+    "3.8 km/h. `docs/seed002.md` has the full study (`trackjax reproduce seed002`).",
+    "import os\nimport numpy as np\nimport jax\njax.config.update('jax_enable_x64', True)\n"
+    "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
+    "from trackjax.studies import seed002\n"
+    "from trackjax.vehicles.platform import PLATFORM_CONFIGS, platform_preset\n"
+    "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
+    "cfg = seed002.small_config() if SMALL else seed002.Config()\n"
+    "res = seed002.run(cfg, progress=print, sensitivity=False)",
+    "md:## The three configurations (preset `seed002_2s1`)",
+    "for name in PLATFORM_CONFIGS:\n"
+    "    p = platform_preset(name)\n"
+    "    kinds = ''.join('P' if k == 'pack' else 'b' for k in p.axles.kinds())\n"
+    "    r = res['runs'][name]\n"
+    "    print(f\"{name:18s} hull {p.sprung_mass:7.0f} kg  springs {kinds}  \"\n"
+    "          f\"tension {r['tension_kn']:.1f} kN  static loads [kN] {r['static_wheel_load_kn']}\")",
+    "md:## Time histories (counterpart of the paper's Fig. 10)",
+    "s = res['series']\n"
+    "fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)\n"
+    "for name in PLATFORM_CONFIGS:\n"
+    "    d = s[name]\n"
+    "    ax[0].plot(d['t'], d['acc'], lw=0.8, label=name)\n"
+    "    ax[1].plot(d['t'], d['rcap'])\n"
+    "    ax[2].plot(d['t'], d['pitch_rate'], lw=0.8)\n"
+    "    ax[3].plot(d['t'], d['roll_rate'], lw=0.8)\n"
+    "for a, lab in zip(ax, ['acc [m/s^2]', 'RCAP [-]', 'pitch rate [deg/s]', "
+    "'roll rate [deg/s]']):\n"
+    "    a.set_ylabel(lab)\n"
+    "ax[0].legend(fontsize=7); ax[3].set_xlabel('t [s]'); plt.show()",
+    "md:## Spring-pack friction loop (second modernised, axle 1)",
+    "d = s['second_modernised']\n"
+    "plt.plot(1e3 * d['travel'][:, 1, 0], d['hysteresis'][:, 1, 0], label='right')\n"
+    "plt.plot(1e3 * d['travel'][:, 0, 0], d['hysteresis'][:, 0, 0], label='left')\n"
+    "plt.xlabel('wheel travel [mm]'); plt.ylabel('friction torque [N m]'); plt.legend()\n"
+    "plt.show()",
+    "md:## Claims of the paper against this run\n\n"
+    "On the reduced size the record is shorter, so CAP values differ from the full study.",
+    "for c in res['claims']:\n    print(f\"[{c['verdict']}] {c['claim']}\\n    {c['ours']}\")",
+]
+
+
+def main():
+    nb = nbf.v4.new_notebook()
+    nb.cells = [nbf.v4.new_markdown_cell(c[3:]) if c.startswith("md:") else nbf.v4.new_code_cell(c)
+                for c in CELLS]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    NB.mkdir(exist_ok=True)
+    nbf.write(nb, NB / "platform_2s1.ipynb")
+    print(f"written: {NB / 'platform_2s1.ipynb'}")
+
+
+if __name__ == "__main__":
+    main()
