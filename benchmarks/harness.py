@@ -871,11 +871,16 @@ def parse_args(argv=None):
     ap.add_argument("--timeout", type=float, default=3600.0)
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    if a.quick:
-        a.sizes, a.grad_sizes, a.duration, a.settle = [2], [2], 0.2, 0.05
-        a.ivp_seeds, a.curve_seeds, a.curve_durations = 1, 2, [0.2]
-        a.layout_sizes = [2]
+    if a.quick:  # options given explicitly on the command line keep their values
+        for key, val in QUICK.items():
+            if getattr(a, key) == ap.get_default(key):
+                setattr(a, key, val)
     return a
+
+
+QUICK = {"sizes": [2], "grad_sizes": [2], "duration": 0.2, "settle": 0.05, "ivp_seeds": 1,
+         "curve_seeds": 2, "curve_durations": [0.2], "layout_sizes": [2]}
+"""What ``--quick`` sets (the smoke test's size)."""
 
 
 def _ints(s):

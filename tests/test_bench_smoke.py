@@ -67,3 +67,40 @@ def test_quick_harness_table_and_figures(quick_run):
         assert name in md, name
     assert (out / "quarter_car_time.png").stat().st_size > 0
     assert (out / "quarter_car_memory.png").stat().st_size > 0
+
+
+# ----------------------------------------------------------------------------- tracked vehicle
+
+
+@pytest.fixture(scope="module")
+def tracked_quick_run(tmp_path_factory):
+    """The tracked workload at B = 2, 0.2 s, forward rows only (its gradients take ~1 min to
+    compile on the 2-core VM; they run in the full harness)."""
+    out = tmp_path_factory.mktemp("bench_tracked")
+    proc = subprocess.run([sys.executable, str(HARNESS), "--workload", "tracked", "--quick",
+                           "--in-process", "--methods", "solve_ivp,numpy,numba,trackjax-f64",
+                           "--grad-sizes", "", "--layout-sizes", "", "--no-curve",
+                           "--out-dir", str(out)], capture_output=True, text=True, timeout=600,
+                          cwd=REPO)
+    return proc, out
+
+
+def test_quick_tracked_harness_methods_agree(tracked_quick_run):
+    proc, out = tracked_quick_run
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    rec = json.loads((out / "tracked_inplane_results.json").read_text())
+    assert rec["all_checks_ok"] and rec["metric"] == "J"
+    assert len(rec["design"]) == 4
+    rows = {r["method"]: r for r in rec["rows"]}
+    assert {"numpy", "numba", "trackjax-f64"} <= set(rows)
+    have_numba = importlib.util.find_spec("numba") is not None
+    for name, r in rows.items():
+        if name == "numba" and not have_numba:
+            assert r["error"].startswith("skipped")
+            continue
+        assert r["B"] == 2 and r["run_s"] > 0
+        assert r["dev"] <= r["rtol"] and r["state_dev"] <= r["state_rtol"], (name, r)
+    assert rec["ivp"]["ok"] and rec["ivp"]["dev"] <= rec["ivp"]["rtol"]
+    md = (out / "tracked_inplane_results.md").read_text()
+    assert "Forward: J per seed" in md and "Targets" in md
+    assert not (out / "quarter_car_results.json").exists()  # its own files only
