@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output folder (default optimize_out/NAME)")
     ap.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
     ap.add_argument("--tiny", action="store_true",
-                    help="smoke-test size: 2 seeds, 3 s runs, 4 iterations, 3-point grid")
+                    help="smoke-test size: 2 seeds, 2 s runs, 3 iterations, 2-point grid")
     args = ap.parse_args(argv)
 
     import jax
@@ -67,9 +67,13 @@ def main(argv=None) -> int:
                                                  if k in res["constraints"] else "")
                                               for k in keys))
         c = res["comparison"]
-        print(f"  simulations to within 1 % of the best J ({c['J_best']:.5g}): gradient "
-              f"{c['gradient_all_starts']}, grid {c['grid']}, Nelder-Mead {c['nelder_mead']}"
-              f" (a gradient evaluation = {res['grad_cost']['grad_cost']:.2f} forward)")
+        def n(v):
+            return "not reached" if v is None else f"{v:.0f}"
+
+        print(f"  simulations to within 1 % of the best J found ({c['J_best']:.5g}): gradient "
+              f"{n(c['gradient_all_starts'])}, grid {n(c['grid'])}, Nelder-Mead "
+              f"{n(c['nelder_mead'])} (forward-simulation equivalents; a gradient "
+              f"evaluation = {res['grad_cost']['grad_cost']:.2f} forward)")
         if "comfort_limit" in res:
             cl = res["comfort_limit"]
             print(f"  highest speed with {cl['metric']} <= {cl['limit']:g}: baseline "

@@ -64,9 +64,9 @@ def load_study(path) -> dict:
 def reduce_study(st: dict, factor: str) -> dict:
     """A smaller copy for tests / notebooks: ``factor`` = "tiny"."""
     st = {k: (dict(v) if isinstance(v, dict) else v) for k, v in st.items()}
-    st["sim"] = st["sim"] | {"n_seeds": 2, "duration": 3.0, "settle": 1.0}
-    st["optimiser"] = st.get("optimiser", {}) | {"max_iter": 4, "starts": 1}
-    st["baselines"] = {"grid": 3, "nelder_mead": 12}
+    st["sim"] = st["sim"] | {"n_seeds": 2, "duration": 2.0, "settle": 0.5}
+    st["optimiser"] = st.get("optimiser", {}) | {"max_iter": 3, "starts": 1}
+    st["baselines"] = {"grid": 2, "nelder_mead": 8}
     st["slices"] = {"n": 3}
     st.pop("gradient_quality", None)
     return st

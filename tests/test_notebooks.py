@@ -32,3 +32,11 @@ def test_closing_the_loop_notebook(tmp_path):
     if not (SHARED_DATA / "damper_dyno").is_dir():
         pytest.skip(f"measured data not present at {SHARED_DATA}")
     _run("closing_the_loop.ipynb", tmp_path)
+
+
+def test_design_optimisation_notebook(tmp_path):
+    _run("design_optimisation.ipynb", tmp_path)
+
+
+def test_platform_2s1_notebook(tmp_path):
+    _run("platform_2s1.ipynb", tmp_path)
