@@ -76,9 +76,10 @@ def main(argv=None) -> int:
               f"evaluation = {res['grad_cost']['grad_cost']:.2f} forward)")
         if "comfort_limit" in res:
             cl = res["comfort_limit"]
-            print(f"  highest speed with {cl['metric']} <= {cl['limit']:g}: baseline "
-                  f"{cl['baseline']['limit_speed_kmh']}, optimum "
-                  f"{cl['optimum']['limit_speed_kmh']} km/h")
+            for key in ("baseline", "optimum"):
+                print(f"  highest speed with {cl['metric']} <= {cl['limit']:g} ({key}): "
+                      f"{n(cl[key]['limit_speed_kmh'])} km/h; constraints also met: "
+                      f"{n(cl[key]['limit_speed_feasible_kmh'])} km/h")
     print(f"  results: {out}/results.json, report: {md}")
     return 0
 

@@ -255,15 +255,18 @@ def markdown(res, figs) -> str:
             cl = res["comfort_limit"]
             lines += ["", f"## Comfort limit: {cl['metric']} <= {cl['limit']:g} on class "
                       f"{cl['road_class']}", "",
-                      "| design | highest speed [km/h] |", "|---|---|"]
+                      "| design | highest speed [km/h] | same, constraints also met [km/h] |",
+                      "|---|---|---|"]
             for k in ("baseline", "optimum"):
-                v = cl[k]["limit_speed_kmh"]
-                lines.append(f"| {k} | {_s(v, '{:.1f}')}"
-                             f"{' (top of scan)' if v == cl['speeds_kmh'][-1] else ''} |")
+                v, w = cl[k]["limit_speed_kmh"], cl[k].get("limit_speed_feasible_kmh")
+                lines.append(f"| {k} | {_s(v, '{:.1f}')} | {_s(w, '{:.1f}')} |")
             lines += ["", "| speed [km/h] | " + " | ".join(f"{v:g}" for v in cl["speeds_kmh"])
                       + " |", "|---" * (1 + len(cl["speeds_kmh"])) + "|"]
             for k in ("baseline", "optimum"):
-                lines.append(f"| {k} | " + " | ".join(f"{v:.3g}" for v in cl[k]["mean"]) + " |")
+                lines.append(f"| {k}: {cl['metric']} | "
+                             + " | ".join(f"{v:.3g}" for v in cl[k]["mean"]) + " |")
+                for c, vals in cl[k].get("constraint_ratio", {}).items():
+                    lines.append(f"| {k}: {c} | " + " | ".join(f"{v:.3g}" for v in vals) + " |")
         lines += ["", "## Messages", ""] + [f"* {m}" for m in res["gradient"]["messages"]]
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
     return "\n".join(lines)

@@ -288,12 +288,23 @@ def run_comfort_limit(st, out: Path, progress=print, resume=True) -> dict:
     scan = {}
     for label, x in (("baseline", res["baseline"]["x"]), ("optimum", res["optimum"]["x"])):
         u = pb.design.u_of_x(np.asarray(x))
-        m = pb.metrics(u)[:, :, k]  # (speeds, seeds)
+        mm = pb.metrics(u)  # (speeds, seeds, metrics)
+        m = mm[:, :, k]
         mean = m.mean(axis=1)
+        # the same limit with the study's constraints also met (seed means <= limits)
+        worst = mean / limit
+        for c, lim in pb.constraints.items():
+            worst = np.maximum(worst, mm[:, :, pb.names.index(c)].mean(axis=1) / lim)
         scan[label] = {"mean": mean.tolist(), "seeds": m.tolist(),
-                       "limit_speed_kmh": _highest_below(speeds, mean, limit)}
+                       "constraint_ratio": {c: (mm[:, :, pb.names.index(c)].mean(axis=1)
+                                                / lim).tolist()
+                                            for c, lim in pb.constraints.items()},
+                       "limit_speed_kmh": _highest_below(speeds, mean, limit),
+                       "limit_speed_feasible_kmh": _highest_below(speeds, worst, 1.0)}
         progress(f"comfort limit ({label}): {metric} <= {limit:g} up to "
-                 f"{_fmt_speed(scan[label]['limit_speed_kmh'], speeds)}")
+                 f"{_fmt_speed(scan[label]['limit_speed_kmh'], speeds)}; with the constraints "
+                 f"{sorted(pb.constraints)} also met: "
+                 f"{_fmt_speed(scan[label]['limit_speed_feasible_kmh'], speeds)}")
     res["comfort_limit"] = {"metric": metric, "limit": limit, "road_class": cl["road_class"],
                             "speeds_kmh": speeds, **scan}
     return res
