@@ -22,12 +22,14 @@ from trackjax.road import (
     wheel_inputs,
 )
 from trackjax.simulate import InputStream, Solution, simulate
+from trackjax.vehicles.platform import PlatformModel, PlatformParams, platform_preset
 from trackjax.vehicles.quarter_car import (
     QuarterCar,
     QuarterCarParams,
     QuarterCarState,
     quarter_car_preset,
 )
+from trackjax.vehicles.suspension import SpringPack, TorsionBar, WheelDamper
 
 __version__ = "0.1.0"
 
@@ -39,17 +41,23 @@ __all__ = [
     "ConsistentStrut",
     "HPSUnit",
     "ISO8608_GQ0",
+    "PlatformModel",
+    "PlatformParams",
     "QuarterCar",
     "QuarterCarParams",
     "QuarterCarState",
     "RoadInput",
     "Seed003Strut",
+    "SpringPack",
+    "TorsionBar",
+    "WheelDamper",
     "Solution",
     "available_presets",
     "iso8608_gq0",
     "iso8608_psd",
     "load_preset",
     "load_profile",
+    "platform_preset",
     "profile_filtered_noise",
     "profile_spectral",
     "quarter_car_monte_carlo",

@@ -17,6 +17,7 @@ before any run (never tuned to the result).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
@@ -126,39 +127,54 @@ SENSITIVITY = {
 """Alternative pack estimates reported next to the nominal claims (not used to tune)."""
 
 
-def simulate_config(name, config: Config, model=None, pack=None):
-    """Simulate one configuration (pack: SpringPack field changes or None);
+_MODEL = PlatformModel()
+
+
+@functools.lru_cache(maxsize=8)
+def _runner(dt, save_every):
+    """One jitted simulation per (dt, save_every): every configuration has the same pytree
+    structure (AxleSet), so the three configurations share one compilation."""
+    return jax.jit(lambda pp, uu: simulate(_MODEL, pp, uu, dt, save_every=save_every,
+                                           outputs=OUTPUTS))
+
+
+_prepare = jax.jit(_MODEL.prepare)
+
+
+def simulate_config(name, config: Config, pack=None):
+    """Simulate one configuration (pack: stacked pack field changes, see pack_variant);
     returns (params, Solution, t_hit)."""
-    model = PlatformModel() if model is None else model
     p = platform_preset(name)
     if pack:
         p = pack_variant(p, **pack)
     u, _, t_hit = build_inputs(p, config)
-    run = jax.jit(lambda pp, uu: simulate(model, pp, uu, config.dt, save_every=config.save_every,
-                                          outputs=OUTPUTS))
-    return p, run(p, u), t_hit
+    return p, _runner(config.dt, config.save_every)(p, u), t_hit
 
 
-def linear_modes(params, model=None):
+@jax.jit
+def _jacobian_at_rest(params):
+    prep = _MODEL.prepare(params)
+    st = prep.static
+    zero = jnp.zeros_like(st.w)
+    from trackjax.road import RoadInput
+    from trackjax.vehicles.platform import PlatformState
+
+    y0 = PlatformState(z=st.z, vz=0.0 * st.z, theta=st.theta, vtheta=0.0 * st.z, phi=st.phi,
+                       vphi=0.0 * st.z, w=st.w, vw=zero, h=zero)
+    flat0, unravel = jax.flatten_util.ravel_pytree(y0)
+    u = RoadInput(q=zero, qdot=zero)
+    return jax.jacfwd(lambda v: jax.flatten_util.ravel_pytree(
+        _MODEL.vector_field(0.0, unravel(v), (prep, u)))[0])(flat0)
+
+
+def linear_modes(params):
     """Frequencies [Hz] and dominant hull DOF of the modes linearised at rest (flat road).
 
     Friction state at rest linearises to its pre-sliding stiffness (Dahl, alpha' -> 0)."""
-    model = PlatformModel() if model is None else model
-    prep = model.prepare(params)
+    lam, vec = np.linalg.eig(np.asarray(_jacobian_at_rest(params)))
     n = params.n_wheels
-    zero = jnp.zeros((2, n))
-    from trackjax.road import RoadInput
-
-    u = RoadInput(q=zero, qdot=zero)
-    y0 = model.initial_state(params, RoadInput(q=zero[None], qdot=zero[None]))
-    flat0, unravel = jax.flatten_util.ravel_pytree(y0)
-    jac = jax.jacfwd(lambda v: jax.flatten_util.ravel_pytree(
-        model.vector_field(0.0, unravel(v), (prep, u)))[0])(flat0)
-    lam, vec = np.linalg.eig(np.asarray(jac))
-    sizes = [int(np.size(leaf)) for leaf in y0]
-    names = list(y0._fields)
-    idx = np.cumsum([0] + sizes)
-    sl = {k: slice(idx[i], idx[i + 1]) for i, k in enumerate(names)}
+    sl = {"vz": slice(1, 2), "vtheta": slice(3, 4), "vphi": slice(5, 6),
+          "vw": slice(6 + 2 * n, 6 + 4 * n)}
     weights = {"bounce": ("vz", params.sprung_mass), "pitch": ("vtheta", params.pitch_inertia),
                "roll": ("vphi", params.roll_inertia), "wheels": ("vw", params.unsprung_mass)}
     modes = []
@@ -213,10 +229,9 @@ def magnitude_check(config_name="basic"):
     return out
 
 
-def evaluate(name, config: Config, model=None, pack=None):
+def evaluate(name, config: Config, pack=None):
     """Metrics (dict) and series (dict) of one configuration's obstacle run."""
-    model = PlatformModel() if model is None else model
-    p, sol, t_hit = simulate_config(name, config, model, pack)
+    p, sol, t_hit = simulate_config(name, config, pack)
     dt_out = config.dt * config.save_every
     t = np.asarray(sol.ts)
     acc = np.asarray(sol.out["hull_acc"])
@@ -225,13 +240,13 @@ def evaluate(name, config: Config, model=None, pack=None):
     rr = np.asarray(sol.out["roll_rate"]) / DEG
     pw = np.asarray(absorbed_power_series(jnp.asarray(acc_dyn), dt_out))
     caps = np.asarray(cap(jnp.asarray(pw), dt_out))
-    pre = t < t_hit
+    pre = t < t_hit - 0.05  # 50 ms margin: the first input sample rises within one step
     spec = {}
     for key, sig in (("hull_acc", acc_dyn), ("pitch_rate", pr), ("roll_rate", rr)):
         f, pxx = periodogram(jnp.asarray(sig - sig.mean()), dt_out)
         spec[key] = (np.asarray(f), np.asarray(pxx))
     band = CLAIM_RULES["spectrum_band_hz"]
-    st = model.prepare(p).static
+    st = _prepare(p).static
     metrics = {
         "hull_mass_kg": float(p.sprung_mass),
         "acc_peak": float(np.max(np.abs(acc_dyn))),
@@ -245,7 +260,7 @@ def evaluate(name, config: Config, model=None, pack=None):
         "freq_acc_hz": _dominant_freq(*spec["hull_acc"], band),
         "freq_pitch_hz": _dominant_freq(*spec["pitch_rate"], band),
         "freq_roll_hz": _dominant_freq(*spec["roll_rate"], band),
-        "modes": [m for m in linear_modes(p, model) if m["dominant"] != "wheels"],
+        "modes": [m for m in linear_modes(p) if m["dominant"] != "wheels"],
         "static_wheel_load_kn": (np.asarray(st.wheel_load)[1] / 1e3).round(2).tolist(),
         "tension_kn": float(np.asarray(st.tension)[0] / 1e3),
     }
@@ -268,12 +283,11 @@ def run(config: Config | None = None, progress=None, keep_series=True, sensitivi
     modernised ones with the alternative pack estimates of SENSITIVITY."""
     config = (config or Config()).validate()
     say = progress or (lambda m: None)
-    model = PlatformModel()
     res = {"config": dataclasses.asdict(config), "runs": {}}
     series = {}
     for name in PLATFORM_CONFIGS:
         say(f"simulating {name} ...")
-        res["runs"][name], series[name] = evaluate(name, config, model)
+        res["runs"][name], series[name] = evaluate(name, config)
         say(f"  {name}: peak |a| = {res['runs'][name]['acc_peak']:.3f} m/s^2, "
             f"CAP = {res['runs'][name]['cap_end_w']:.4g} W")
     _relative(res["runs"], series)
@@ -283,7 +297,7 @@ def run(config: Config | None = None, progress=None, keep_series=True, sensitivi
         say(f"sensitivity: {label} ...")
         runs = {"basic": dict(res["runs"]["basic"])}
         for name in PLATFORM_CONFIGS[1:]:
-            runs[name] = evaluate(name, config, model, fields)[0]
+            runs[name] = evaluate(name, config, fields)[0]
         _relative(runs)
         res["sensitivity"][label] = {"runs": runs, "claims": claims(runs)}
     res["magnitude_check"] = magnitude_check()

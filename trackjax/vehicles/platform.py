@@ -475,7 +475,7 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
         tension, k_t = float(cfg["locked_tension"]), float(cfg["locked_stiffness"])
     else:
         psi = np.arctan2(tr["rear_span_dy"], tr["rear_span_dx"])
-        tension, k_t = float(cfg["idler_force"]) / (1.0 + np.cos(psi)), 0.0
+        tension, k_t = float(cfg["idler_force"] / (1.0 + np.cos(psi))), 0.0
     check_positive(f"config.{config} track tension", tension, "N")
     track = trk.TrackParams(tension_pressure=tension / tr["tensioner_area"],
                             tensioner_area=tr["tensioner_area"], tensioner_stiffness=k_t,
