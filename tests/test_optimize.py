@@ -12,21 +12,30 @@ from optimize import baselines
 from optimize.design import Design, Variable
 from optimize.objectives import INVALID_J, Condition, Problem, SimConfig, quarter_car_base
 from optimize.run import OptConfig, optimise
-from optimize.study import finite, finite_difference_check
+from optimize.study import (
+    build_problem,
+    finite,
+    finite_difference_check,
+    load_study,
+    reduce_study,
+)
 
 SIM = SimConfig(n_seeds=2, duration=2.0, settle=0.5, dt=2e-3, checkpoint=False)
 
 
 def _qc_design(p0_lo=0.5e6):
-    return Design((Variable("a12", 1e-6, 1e-3, 6e-4), Variable("a13", 1e-6, 1e-3, 7.5e-4),
-                   Variable("p0", p0_lo, 5e6, 1.5e6)), "quarter_car")
+    return Design((Variable("a12", 1e-6, 1e-3, 6e-4, unit="mm^2", scale=1e6),
+                   Variable("a13", 1e-6, 1e-3, 7.5e-4, unit="mm^2", scale=1e6),
+                   Variable("p0", p0_lo, 5e6, 1.5e6, unit="MPa", scale=1e-6)), "quarter_car")
 
 
 @pytest.fixture(scope="module")
 def qc_problem():
-    return Problem("quarter_car", quarter_car_base(), _qc_design(p0_lo=2e3),
-                   [Condition("D", 40.0), Condition("E", 60.0, 2.0)], SIM, {"dlc": 1.0},
-                   {"stroke_ratio": 1.0}, 100.0)
+    """The README's default study at its --tiny size (3 classes x 2 seeds, 2 s): the same
+    compiled programs serve every test here and the main-job CLI test."""
+    pb = build_problem(reduce_study(load_study("default"), "tiny"))
+    assert pb.sim == SIM and pb.design == _qc_design()
+    return pb
 
 
 @pytest.mark.parametrize("tr", ["loglogit", "logit", "log"])
@@ -89,13 +98,20 @@ def test_objective_gradient_matches_finite_differences(qc_problem):
         assert np.max(np.abs(r["fd"])) > 1e-3  # a gradient that is not trivially zero
 
 
-def test_invalid_design_is_rejected_with_message(qc_problem):
-    pb = qc_problem
+def test_gas_volume_guard():
+    pb = Problem("quarter_car", quarter_car_base(), _qc_design(p0_lo=2e3),
+                 [Condition("E", 60.0)], SIM, {"dlc": 1.0})
     # p0 at the lower bound: the gas spring is too soft and the strut empties the gas volume
     u_bad = pb.design.u0()
     u_bad[2] = -30.0
     j, aux = pb.value_aux(u_bad)
     assert not aux["valid"] and j == INVALID_J and aux["gas_frac_min"] < 0.05
+    j0, aux0 = pb.value_aux(pb.design.u0())
+    assert aux0["valid"] and aux0["gas_frac_min"] > 0.05 and j0 < INVALID_J
+
+
+def test_invalid_design_is_rejected_with_message(qc_problem):
+    pb = qc_problem
     msgs = []
     res = optimise(pb, OptConfig(method="adam", lr=25.0, max_iter=4, max_rejects=2),
                    progress=msgs.append)
@@ -122,7 +138,8 @@ def test_sims_to_within_bookkeeping():
 
 def test_problems_share_compiled_program(qc_problem):
     """Changing speed / weights only changes data, not the compiled objective."""
-    pb2 = Problem("quarter_car", quarter_car_base(), _qc_design(p0_lo=2e3),
-                  [Condition("C", 30.0), Condition("E", 60.0)], SIM, {"absorbed_power": 1.0})
+    pb2 = Problem("quarter_car", quarter_car_base(), _qc_design(),
+                  [Condition("C", 30.0), Condition("E", 60.0), Condition("E", 70.0, 3.0)], SIM,
+                  {"absorbed_power": 1.0})
     assert pb2._value is qc_problem._value
     assert dataclasses.replace(SIM) == SIM
