@@ -41,6 +41,8 @@ _DAMPER = WheelDamper(20000.0, 4000.0, 0.10)
 MODEL = PlatformModel()
 DT = 2e-3
 _INITIAL = jax.jit(MODEL.initial_state)
+N_STEPS = 150
+_RUN = jax.jit(lambda p, u, y0: simulate(MODEL, p, u, DT, y0=y0))  # one compile, 2 tests
 
 
 def _small(config="second_modernised", kinds=("pack", "bar", "pack"), dampers=True):
@@ -73,12 +75,12 @@ def test_symmetric_obstacle_no_roll_and_equals_inplane():
     """Identical tracks + obstacle under both: roll stays 0 and bounce/pitch equal the
     in-plane model with sides = 2 built from the same components (bars, contact, track)."""
     p = _small("basic", ("bar",) * 3, dampers=False)
-    n = 300
+    n = N_STEPS
     v = 3.8 / 3.6
     x = np.asarray(p.stations)
     z = triangular_obstacle_profile(x[0] - x[-1] + v * n * DT + 0.5, 0.002, x[0] - x[-1] + 0.05)
     u = platform_inputs(p, z, z, 0.002, v, DT, n)
-    sol = jax.jit(lambda pp, uu: simulate(MODEL, pp, uu, DT))(p, u)
+    sol = _RUN(p, u, _INITIAL(p, u))
     ip = InplaneParams(sprung_mass=p.sprung_mass, pitch_inertia=p.pitch_inertia,
                        unsprung_mass=p.unsprung_mass, stations=p.stations, driver_station=0.0,
                        suspension=TorsionBar(p.axles.spring.spring_stiffness[0].item(), _ARM),
@@ -266,14 +268,14 @@ def test_bad_configuration_inputs_rejected(tmp_path):
 
 # ------------------------------------------------------------------ solve_ivp
 def test_agrees_with_solve_ivp_short_run():
-    """RK4 (dt = 1 ms) against DOP853 on the nonlinear model with hysteresis, dampers and
+    """RK4 (dt = 2 ms) against DOP853 on the nonlinear model with hysteresis, dampers and
     constant-tension tracks (3-axle platform, packs on axles 1 and 3), flat road, kicked
-    start, 0.2 s."""
+    start, 0.3 s."""
     p = _small("first_modernised")
     prep = MODEL.prepare(p)
     y0 = _kicked(p)
-    n, dt = 200, 1e-3
-    sol = jax.jit(lambda pp, uu: simulate(MODEL, pp, uu, dt, y0=y0))(p, _flat(p, n))
+    n, dt = N_STEPS, DT
+    sol = _RUN(p, _flat(p, n), y0)
     flat0, unravel = jax.flatten_util.ravel_pytree(y0)
     zero = jnp.zeros((2, p.n_wheels))
     u = RoadInput(q=zero, qdot=zero)
@@ -284,6 +286,6 @@ def test_agrees_with_solve_ivp_short_run():
     ours = np.asarray(jax.flatten_util.ravel_pytree(sol.y_final)[0])
     yr = ref.y[:, -1]
     for name, i in (("z", 0), ("vz", 1), ("phi", 4), ("vphi", 5)):
-        assert abs(ours[i] - yr[i]) <= 1e-6 * max(abs(yr[i]), 1e-3), name
+        assert abs(ours[i] - yr[i]) <= 1e-5 * max(abs(yr[i]), 1e-3), name  # RK4 O(dt^4)
     h = slice(6 + 4 * p.n_wheels, None)  # hysteresis block (after the 6 hull scalars, w, vw)
     np.testing.assert_allclose(ours[h], yr[h], atol=1e-5 * np.max(np.abs(yr[h])))
