@@ -152,18 +152,16 @@ def _loop_energy(pack, amp, w, a_m=-25 * DEG):
 
 @pytest.mark.parametrize("amp_deg", [1.0, 4.0])
 def test_pack_hysteresis_energy_per_cycle(amp_deg):
-    """The loop energy converges to the closed-form Dahl value as the rate width -> 0
-    (smooth_abs biases |alpha'| by -omega_eps, so the error is O(omega_eps / mean|alpha'|)),
-    and the closed form tends to the Coulomb value 4 M_c A for A >> alpha_c."""
+    """The loop energy converges to the closed-form Dahl value as the rate width -> 0 (the
+    tanh form of |alpha'| acts only near the reversals: error ~ omega_eps^2), and the closed
+    form lies below the Coulomb value 4 M_c A by at most alpha_c/A."""
     amp, w = amp_deg * DEG, 2 * math.pi * 1.5
-    errs = []
-    for width in (1e-3, 1e-4):
-        pack = _pack(rate_width=width)
-        e_ref = dahl_loop_energy(amp, pack.friction_torque, pack.transition_angle)
-        errs.append(abs(_loop_energy(pack, amp, w) / e_ref - 1.0))
-        mean_rate = 2 * amp * w / math.pi
-        assert errs[-1] < 0.5 * width / mean_rate
-    assert errs[1] < 0.2 * errs[0]
+    pack = _pack(rate_width=1e-3)
+    e_ref = dahl_loop_energy(amp, pack.friction_torque, pack.transition_angle)
+    err = abs(_loop_energy(pack, amp, w) / e_ref - 1.0)
+    err_coarse = abs(_loop_energy(_pack(rate_width=1e-2), amp, w) / e_ref - 1.0)
+    assert err < 1e-4
+    assert err < 0.05 * err_coarse  # converging (quadratically: ~0.01)
     coulomb = 4 * pack.friction_torque * amp
     assert e_ref < coulomb and (coulomb - e_ref) / coulomb < pack.transition_angle / amp
 

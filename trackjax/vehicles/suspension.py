@@ -32,9 +32,13 @@ angle alpha; by virtual work (F df = M dalpha) the wheel force of a torque M is:
         dM_h/dt = (M_c/alpha_c) (alpha' - |alpha'|_eps M_h/M_c),   M_c = n m_c1
         M = M_k + M_h
 
-    |x|_eps = smooth_abs(x, omega_eps) (hydraulics/smooth.py). Widths: alpha_c
-    (``transition_angle``) is the pre-sliding angle over which the friction builds up
-    (63 % after alpha_c); omega_eps (``rate_width``) smooths |alpha'| at reversal. As
+    |x|_eps = x tanh(x/omega_eps): zero at x = 0 (exact stick at rest, no creep) and
+    |x| up to an exponentially small error for |x| >> omega_eps (smooth_abs would bias it
+    by -omega_eps everywhere, so the friction torque would overshoot M_c by a factor
+    |x|/(|x| - omega_eps) while slipping). Widths: alpha_c (``transition_angle``) is the
+    pre-sliding angle over which the friction builds up (63 % after alpha_c); omega_eps
+    (``rate_width``) smooths |alpha'| at reversal. While slipping at |x| the friction
+    tends to M_c / tanh(|x|/omega_eps) (0.5 % above M_c at |x| = 3 omega_eps). As
     alpha_c, omega_eps -> 0 this is M_h = M_c sign(alpha'), a rectangular friction loop of
     height 2 M_c. Energy dissipated per cycle for a sinusoidal twist of amplitude A (far
     from the rate width, closed form of the Dahl loop, tests/test_platform.py)::
@@ -64,7 +68,7 @@ import jax
 import jax.numpy as jnp
 
 from trackjax._validate import check_nonnegative, check_positive, check_range
-from trackjax.hydraulics.smooth import sigmoid, smooth_abs
+from trackjax.hydraulics.smooth import sigmoid
 from trackjax.vehicles import kinematics as kin
 
 __all__ = [
@@ -225,7 +229,8 @@ class SpringPack(_Rotary):
         """dM_h/dt [N m/s] of the smooth Dahl element."""
         omega = self.stroke_rate(f, fdot)
         a_c = self.transition_angle
-        return (self.friction_torque * omega - smooth_abs(omega, self.rate_width) * h) / a_c
+        abs_omega = omega * jnp.tanh(omega / self.rate_width)
+        return (self.friction_torque * omega - abs_omega * h) / a_c
 
 
 @dataclasses.dataclass(frozen=True)
