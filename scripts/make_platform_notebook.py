@@ -25,7 +25,7 @@ CELLS = [
     "from trackjax.vehicles.platform import PLATFORM_CONFIGS, platform_preset\n"
     "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
     "cfg = seed002.small_config() if SMALL else seed002.Config()\n"
-    "res = seed002.run(cfg, progress=print, sensitivity=False)",
+    "res = seed002.run(cfg, progress=print, sensitivity=False, modes=not SMALL)",
     "md:## The three configurations (preset `seed002_2s1`)",
     "for name in PLATFORM_CONFIGS:\n"
     "    p = platform_preset(name)\n"
@@ -52,6 +52,9 @@ CELLS = [
     "plt.plot(1e3 * d['travel'][:, 0, 0], d['hysteresis'][:, 0, 0], label='left')\n"
     "plt.xlabel('wheel travel [mm]'); plt.ylabel('friction torque [N m]'); plt.legend()\n"
     "plt.show()",
+    "md:## Linearised hull modes at rest (full size only)",
+    "for name in PLATFORM_CONFIGS:\n"
+    "    print(name, [(m['dominant'], round(m['freq_hz'], 2)) for m in res['runs'][name]['modes']])",
     "md:## Claims of the paper against this run\n\n"
     "On the reduced size the record is shorter, so CAP values differ from the full study.",
     "for c in res['claims']:\n    print(f\"[{c['verdict']}] {c['claim']}\\n    {c['ours']}\")",

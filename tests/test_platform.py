@@ -40,9 +40,25 @@ _PACK = SpringPack(spring_stiffness=968.3, spring_friction=20.66, transition_ang
 _DAMPER = WheelDamper(20000.0, 4000.0, 0.10)
 MODEL = PlatformModel()
 DT = 2e-3
-_INITIAL = jax.jit(MODEL.initial_state)
+_INITIAL = jax.jit(MODEL.initial_state)  # called with one input row: one compile per size
+_PREPARE = jax.jit(MODEL.prepare)
 N_STEPS = 150
-_RUN = jax.jit(lambda p, u, y0: simulate(MODEL, p, u, DT, y0=y0))  # one compile, 2 tests
+
+
+def _f64(x):
+    """Strongly typed float64 scalar (a weak Python float would miss the jit cache)."""
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+@jax.jit
+def _run(p, u, y0, friction):
+    """Outputs and their forward-mode derivative w.r.t. the spring packs' friction torque:
+    one compilation serves the symmetry, solve_ivp and gradient tests (3-axle platforms of
+    one pytree structure, N_STEPS steps)."""
+    def outs(fr):
+        return simulate(MODEL, seed002.pack_variant(p, spring_friction=fr), u, DT, y0=y0).out
+
+    return jax.jvp(outs, (friction,), (jnp.ones_like(friction),))
 
 
 def _small(config="second_modernised", kinds=("pack", "bar", "pack"), dampers=True):
@@ -80,18 +96,19 @@ def test_symmetric_obstacle_no_roll_and_equals_inplane():
     x = np.asarray(p.stations)
     z = triangular_obstacle_profile(x[0] - x[-1] + v * n * DT + 0.5, 0.002, x[0] - x[-1] + 0.05)
     u = platform_inputs(p, z, z, 0.002, v, DT, n)
-    sol = _RUN(p, u, _INITIAL(p, u))
+    y0 = _INITIAL(p, RoadInput(u.q[:1], u.qdot[:1]))
+    out, _ = _run(p, u, y0, _f64(0.0))  # no packs: the friction is unused
     ip = InplaneParams(sprung_mass=p.sprung_mass, pitch_inertia=p.pitch_inertia,
                        unsprung_mass=p.unsprung_mass, stations=p.stations, driver_station=0.0,
                        suspension=TorsionBar(p.axles.spring.spring_stiffness[0].item(), _ARM),
                        contact=p.contact, track=p.track, sides=2)
     ui = wheel_inputs(z, 0.002, v, DT, n, offsets=tuple(x[0] - x))
     isol = jax.jit(lambda pp, uu: simulate(InplaneModel(), pp, uu, DT))(ip.validate(), ui)
-    assert float(jnp.max(jnp.abs(sol.out["pitch_rate"]))) > 1e-3  # the obstacle was hit
-    assert float(jnp.max(jnp.abs(sol.out["roll_rate"]))) < 1e-12
-    assert float(jnp.max(jnp.abs(sol.out["roll"]))) < 1e-14
+    assert float(jnp.max(jnp.abs(out["pitch_rate"]))) > 1e-3  # the obstacle was hit
+    assert float(jnp.max(jnp.abs(out["roll_rate"]))) < 1e-12
+    assert float(jnp.max(jnp.abs(out["roll"]))) < 1e-14
     for key in ("z", "pitch", "hull_acc"):
-        a, b = np.asarray(sol.out[key]), np.asarray(isol.out[key])
+        a, b = np.asarray(out[key]), np.asarray(isol.out[key])
         assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), key
 
 
@@ -99,7 +116,7 @@ def test_symmetric_obstacle_no_roll_and_equals_inplane():
 @pytest.mark.parametrize("config", PLATFORM_CONFIGS)
 def test_static_equilibrium_by_hand(config):
     p = platform_preset(config)
-    st = jax.jit(MODEL.prepare)(p).static
+    st = _PREPARE(p).static
     g, n = p.gravity, p.n_wheels
     load = np.asarray(st.wheel_load)
     total = (p.sprung_mass + 2 * n * p.unsprung_mass) * g
@@ -168,26 +185,27 @@ def test_pack_hysteresis_energy_per_cycle(amp_deg):
 
 def test_gradients_through_hysteresis_match_finite_differences():
     """Platform level: d(objective)/d(pack friction) by forward mode through the static
-    solve and 0.12 s of kicked motion with slipping packs, against central differences
+    solve and 0.3 s of kicked motion with slipping packs, against central differences
     (float64, rtol 1e-5). (The pre-sliding angle's derivative: the element test below.)"""
     p0 = _small()
     y0 = _kicked(p0)
-    u = _flat(p0, 60)
-
-    def objective(fric):
-        p = seed002.pack_variant(p0, spring_friction=fric)
-        sol = simulate(MODEL, p, u, DT, y0=y0, outputs=("roll_rate", "hull_acc", "hysteresis"))
-        slip = jnp.max(jnp.abs(sol.out["hysteresis"][:, :, 0])) / fric
-        return jnp.sum(sol.out["roll_rate"] ** 2) + 1e-2 * jnp.sum(sol.out["hull_acc"] ** 2), slip
-
+    u = _flat(p0, N_STEPS)
     fr = float(p0.axles.spring.spring_friction[0])
-    val_jvp = jax.jit(lambda x: jax.jvp(objective, (x,), (jnp.ones_like(x),)))
-    (_, slip), (grad, _) = val_jvp(jnp.asarray(fr))
-    assert float(slip) > 0.6  # the friction torque reached most of M_c: the packs slipped
-    assert np.isfinite(float(grad)) and float(grad) != 0.0
+
+    def objective(out):
+        rr, acc = np.asarray(out["roll_rate"]), np.asarray(out["hull_acc"])
+        return np.sum(rr**2) + 1e-2 * np.sum(acc**2)
+
+    out, dout = _run(p0, u, y0, _f64(fr))
+    grad = 2 * np.sum(np.asarray(out["roll_rate"]) * np.asarray(dout["roll_rate"])) + 2e-2 * (
+        np.sum(np.asarray(out["hull_acc"]) * np.asarray(dout["hull_acc"])))
+    slip = np.max(np.abs(np.asarray(out["hysteresis"])[:, :, 0])) / fr
+    assert slip > 0.6  # the friction torque reached most of M_c: the packs slipped
+    assert np.isfinite(grad) and grad != 0.0
     h = 1e-4 * fr
-    fd = (val_jvp(jnp.asarray(fr + h))[0][0] - val_jvp(jnp.asarray(fr - h))[0][0]) / (2 * h)
-    np.testing.assert_allclose(float(grad), float(fd), rtol=1e-5)
+    fd = (objective(_run(p0, u, y0, _f64(fr + h))[0])
+          - objective(_run(p0, u, y0, _f64(fr - h))[0])) / (2 * h)
+    np.testing.assert_allclose(grad, fd, rtol=1e-5)
 
 
 def test_reverse_mode_through_the_pack_loop():
@@ -268,22 +286,23 @@ def test_bad_configuration_inputs_rejected(tmp_path):
 def test_agrees_with_solve_ivp_short_run():
     """RK4 (dt = 2 ms) against DOP853 on the nonlinear model with hysteresis, dampers and
     constant-tension tracks (3-axle platform, packs on axles 1 and 3), flat road, kicked
-    start, 0.3 s."""
+    start, 0.1 s (the packs slip within it)."""
     p = _small("first_modernised")
-    prep = MODEL.prepare(p)
+    prep = _PREPARE(p)
     y0 = _kicked(p)
-    n, dt = N_STEPS, DT
-    sol = _RUN(p, _flat(p, n), y0)
+    out, _ = _run(p, _flat(p, N_STEPS), y0, _f64(p.axles.spring.spring_friction[0]))
+    k = N_STEPS // 3  # compare at t = k dt = 0.1 s (scipy cost grows with the horizon)
     flat0, unravel = jax.flatten_util.ravel_pytree(y0)
     zero = jnp.zeros((2, p.n_wheels))
     u = RoadInput(q=zero, qdot=zero)
     vf = jax.jit(lambda v: jax.flatten_util.ravel_pytree(
         MODEL.vector_field(0.0, unravel(v), (prep, u)))[0])
-    ref = solve_ivp(lambda t, v: np.asarray(vf(jnp.asarray(v))), (0.0, n * dt),
+    ref = solve_ivp(lambda t, v: np.asarray(vf(jnp.asarray(v))), (0.0, k * DT),
                     np.asarray(flat0), method="DOP853", rtol=1e-10, atol=1e-12)
-    ours = np.asarray(jax.flatten_util.ravel_pytree(sol.y_final)[0])
-    yr = ref.y[:, -1]
-    for name, i in (("z", 0), ("vz", 1), ("phi", 4), ("vphi", 5)):
-        assert abs(ours[i] - yr[i]) <= 1e-5 * max(abs(yr[i]), 1e-3), name  # RK4 O(dt^4)
-    h = slice(6 + 4 * p.n_wheels, None)  # hysteresis block (after the 6 hull scalars, w, vw)
-    np.testing.assert_allclose(ours[h], yr[h], atol=1e-5 * np.max(np.abs(yr[h])))
+    yr = unravel(jnp.asarray(ref.y[:, -1]))
+    for name, key in (("z", "z"), ("theta", "pitch"), ("phi", "roll"), ("vphi", "roll_rate")):
+        ours, theirs = float(out[key][k]), float(getattr(yr, name))
+        assert abs(ours - theirs) <= 1e-5 * max(abs(theirs), 1e-3), name  # RK4 O(dt^4)
+    h_ours, h_ref = np.asarray(out["hysteresis"][k]), np.asarray(yr.h)
+    assert np.max(np.abs(h_ref)) > 0.1 * float(p.axles.spring.spring_friction[0])
+    np.testing.assert_allclose(h_ours, h_ref, atol=1e-5 * np.max(np.abs(h_ref)))

@@ -229,8 +229,9 @@ def magnitude_check(config_name="basic"):
     return out
 
 
-def evaluate(name, config: Config, pack=None):
-    """Metrics (dict) and series (dict) of one configuration's obstacle run."""
+def evaluate(name, config: Config, pack=None, modes=True):
+    """Metrics (dict) and series (dict) of one configuration's obstacle run
+    (modes: also the linearised modes at rest)."""
     p, sol, t_hit = simulate_config(name, config, pack)
     dt_out = config.dt * config.save_every
     t = np.asarray(sol.ts)
@@ -260,7 +261,7 @@ def evaluate(name, config: Config, pack=None):
         "freq_acc_hz": _dominant_freq(*spec["hull_acc"], band),
         "freq_pitch_hz": _dominant_freq(*spec["pitch_rate"], band),
         "freq_roll_hz": _dominant_freq(*spec["roll_rate"], band),
-        "modes": [m for m in linear_modes(p) if m["dominant"] != "wheels"],
+        "modes": [m for m in linear_modes(p) if m["dominant"] != "wheels"] if modes else [],
         "static_wheel_load_kn": (np.asarray(st.wheel_load)[1] / 1e3).round(2).tolist(),
         "tension_kn": float(np.asarray(st.tension)[0] / 1e3),
     }
@@ -278,16 +279,17 @@ def _relative(runs, series=None):
             series[name]["rcap"] = series[name]["cap"] / cap_ref
 
 
-def run(config: Config | None = None, progress=None, keep_series=True, sensitivity=True):
+def run(config: Config | None = None, progress=None, keep_series=True, sensitivity=True,
+        modes=True):
     """Simulate the three configurations, evaluate the claims, and (sensitivity) repeat the
-    modernised ones with the alternative pack estimates of SENSITIVITY."""
+    modernised ones with the alternative pack estimates of SENSITIVITY; modes: linearise."""
     config = (config or Config()).validate()
     say = progress or (lambda m: None)
     res = {"config": dataclasses.asdict(config), "runs": {}}
     series = {}
     for name in PLATFORM_CONFIGS:
         say(f"simulating {name} ...")
-        res["runs"][name], series[name] = evaluate(name, config)
+        res["runs"][name], series[name] = evaluate(name, config, modes=modes)
         say(f"  {name}: peak |a| = {res['runs'][name]['acc_peak']:.3f} m/s^2, "
             f"CAP = {res['runs'][name]['cap_end_w']:.4g} W")
     _relative(res["runs"], series)
@@ -297,7 +299,7 @@ def run(config: Config | None = None, progress=None, keep_series=True, sensitivi
         say(f"sensitivity: {label} ...")
         runs = {"basic": dict(res["runs"]["basic"])}
         for name in PLATFORM_CONFIGS[1:]:
-            runs[name] = evaluate(name, config, fields)[0]
+            runs[name] = evaluate(name, config, fields, modes=modes)[0]
         _relative(runs)
         res["sensitivity"][label] = {"runs": runs, "claims": claims(runs)}
     res["magnitude_check"] = magnitude_check()
