@@ -8,8 +8,8 @@ With identical sides and a symmetric road it reduces to the in-plane model with
 
 DOFs: hull bounce z (CG, up), pitch theta (nose up), roll phi (left side up) [m, rad,
 small angles: the hull point at (x, y) moves z + x theta + y phi], wheel displacements
-w[s, i] (s = 0 left, 1 right; i = 0 front .. N-1), and one internal (hysteresis) state
-h[s, i] per suspension element (zero rate for stateless elements). Stations x_i are from
+w[s, i] (s = 0 left, 1 right; i = 0 front .. N-1), and one friction (hysteresis) state
+h[s, i] per suspension element (identically 0 on torsion-bar axles: AxleSet). Stations x_i are from
 the CG, forward positive; the tracks run at y = +b/2 (left) and -b/2 (right), b the track
 gauge. Travel f = w - z - x theta - y phi (hull frame, up). Equations (g gravity, F_s the
 element's wheel force incl. an axle's damper, Q the track force)::
@@ -19,6 +19,7 @@ element's wheel force incl. an axle's damper, Q the track force)::
     I_x phi''    = sum_{s,i} y_s (F_s - Q)
     m_u w''      = -F_s + F_c + Q - m_u g
     h'           = hysteresis_rate(f, f', h)                 (suspension.py (b))
+    F_s          = spring (bar or pack, suspension.py (a), (b)) + damper (c) of the axle
     F_c = contact_force(q - w, q' - w')                      (track.py (a))
     Q[s] = -T_s dL_s/df[s],  T_s = tension(L_s - L_st,s, L_s')  (track.py (b), per side)
 
