@@ -404,7 +404,8 @@ def figures(res, out_dir: Path):
     for name in PLATFORM_CONFIGS:
         for a, key in zip(ax, ("hull_acc", "pitch_rate", "roll_rate"), strict=True):
             f, pxx = s[name]["spec"][key]
-            a.semilogy(f, pxx, lw=0.9, label=LABELS[name])
+            sel = (f >= 0.2) & (f <= 8.0)  # DC bin off (the mean is removed)
+            a.plot(f[sel], pxx[sel], lw=0.9, label=LABELS[name])
     for a, lab in zip(ax, ("hull acc. PSD\n[(m/s^2)^2/Hz]", "pitch rate PSD\n[(deg/s)^2/Hz]",
                            "roll rate PSD\n[(deg/s)^2/Hz]"), strict=True):
         a.set_ylabel(lab)
