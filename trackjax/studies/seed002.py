@@ -250,6 +250,8 @@ def evaluate(name, config: Config, pack=None, modes=True):
     st = _prepare(p).static
     metrics = {
         "hull_mass_kg": float(p.sprung_mass),
+        "wheel_pass_hz": float(_manoeuvre()["speed_kmh"] / 3.6 / np.mean(-np.diff(
+            np.asarray(p.stations)))),
         "acc_peak": float(np.max(np.abs(acc_dyn))),
         "acc_rms_after_hit": float(np.sqrt(np.mean(acc_dyn[~pre] ** 2))),
         "acc_peak_before_hit": float(np.max(np.abs(acc_dyn[pre]))) if pre.any() else 0.0,
@@ -306,6 +308,11 @@ def run(config: Config | None = None, progress=None, keep_series=True, sensitivi
     if keep_series:
         res["series"] = series
     return res
+
+
+def _bounce(r):
+    fs = [m["freq_hz"] for m in r.get("modes", []) if m["dominant"] == "bounce"]
+    return f"{fs[0]:.2f}" if fs else "n/a"
 
 
 def _verdict(ok_all, ok_any):
@@ -365,8 +372,11 @@ def claims(runs):
     ok_m = [mlo <= r["freq_acc_hz"] <= mhi for r in (f1, f2)]
     rows.append({
         "claim": "main hull vertical frequency about 1 Hz basic, 2-2.5 Hz modernised (Fig. 11a)",
-        "ours": "periodogram peak [Hz] basic {:.2f}, first {:.2f}, second {:.2f}".format(
-            b["freq_acc_hz"], f1["freq_acc_hz"], f2["freq_acc_hz"]),
+        "ours": "periodogram peak [Hz] basic {:.2f}, first {:.2f}, second {:.2f} (the "
+                "wheel-passing line v/dx = {:.2f} Hz and its harmonics dominate the spectra); "
+                "linearised bounce mode [Hz] {}, {}, {}".format(
+                    b["freq_acc_hz"], f1["freq_acc_hz"], f2["freq_acc_hz"], b["wheel_pass_hz"],
+                    _bounce(b), _bounce(f1), _bounce(f2)),
         "verdict": _verdict(ok_b and all(ok_m), ok_b or any(ok_m))})
     return rows
 
@@ -455,7 +465,8 @@ def claims_markdown(res):
               "## Per configuration", "",
               "| quantity | " + " | ".join(LABELS[k] for k in PLATFORM_CONFIGS) + " |",
               "|---|---|---|---|"]
-    keys = [("hull_mass_kg", "{:.0f}"), ("acc_peak", "{:.3f}"), ("acc_rms_after_hit", "{:.4f}"),
+    keys = [("hull_mass_kg", "{:.0f}"), ("wheel_pass_hz", "{:.3f}"), ("acc_peak", "{:.3f}"),
+            ("acc_rms_after_hit", "{:.4f}"),
             ("acc_peak_before_hit", "{:.2e}"), ("pitch_rate_peak_deg_s", "{:.2f}"),
             ("roll_rate_peak_deg_s", "{:.2f}"), ("roll_rate_rms_deg_s", "{:.3f}"),
             ("cap_end_w", "{:.4g}"), ("cap_max_w", "{:.4g}"), ("rcap_end", "{:.3f}"),
