@@ -337,18 +337,6 @@ class Problem:
     def metric_means(self, u) -> np.ndarray:
         return self.metrics(u).mean(axis=1)
 
-    def value_fn(self, record=None):
-        """u -> J (scalar); ``record(u, j, aux)`` is called (host callback) on every evaluation."""
-        base, data, value = self.base, self.data, self._value
-
-        def f(u):
-            j, aux = value(u, base, data)
-            if record is not None:
-                jax.debug.callback(record, u, j, aux)
-            return j
-
-        return f
-
     def value_aux(self, u):
         """(J, aux) at u, forward only (numpy)."""
         j, aux = _jit_value(self._value)(jnp.asarray(u), self.base, self.data)
