@@ -91,7 +91,7 @@ def calibration_figures(result, outdir, stem="calibration"):
     if d.has_temperature:
         cols.append(("temperature [C]", np.asarray(d.T) - 273.15))
     fig, ax = plt.subplots(1, len(cols) + 1, figsize=(4 * (len(cols) + 1), 3.6))
-    for a, (lab, s) in zip(ax, cols, strict=True):
+    for a, (lab, s) in zip(ax[:len(cols)], cols, strict=True):
         a.plot(s, e0, ".", ms=1, alpha=0.5, label="before")
         a.plot(s, e1, ".", ms=1, alpha=0.5, label="after")
         a.set_xlabel(lab)
