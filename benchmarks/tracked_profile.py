@@ -1,0 +1,253 @@
+"""Where the tracked vehicle's time goes (issue 7 profile; README "Reading the tracked-vehicle").
+
+    python benchmarks/tracked_profile.py                       # all parts, B = 1024, N = 400
+    python benchmarks/tracked_profile.py --parts vf,loop --seeds 64 --steps 100
+
+Parts (CPU time, ``time.process_time``: all threads of this process):
+
+* ``vf``: one ``jit(vmap(InplaneModel.vector_field))`` call over ``--vf-states`` random
+  states vs the hand-written numba right-hand side (serial loop) and numpy vectorised
+  (benchmarks/baselines_tracked.py): ns per evaluation, HLO fusion and transcendental
+  counts;
+* ``loop``: per seed-step cost of simulate (the harness row's outputs), simulate with one
+  output at the end, and a lean ``lax.scan`` RK4 with no outputs;
+* ``static``: ``prepare`` + ``initial_state`` (the static solves) per seed;
+* ``layout``: forward per seed-step and compile time, wheel arrays vs 18 scalar leaves;
+* ``compile``: trace / lower / compile time of the pieces and of the 4-parameter gradient.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+DT = 1e-3
+OUTPUTS = ("gap", "wheel_force_dyn", "span_jump")
+
+
+def _cpu(fn, repeats=3):
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def _setup(b, n):
+    import jax
+    import jax.numpy as jnp
+
+    from trackjax import RoadInput
+    from trackjax.vehicles.inplane import InplaneModel, inplane_preset
+
+    params, model = inplane_preset("han2017_vehicle"), InplaneModel()
+    rng = np.random.default_rng(1)
+    q = jnp.asarray(rng.normal(size=(b, 2 * n + 1, params.n_wheels)) * 0.005)
+    return jax, params, model, RoadInput(q, jnp.zeros_like(q))
+
+
+def part_vf(a):
+    import baselines_tracked as bt
+    import jax
+    import jax.numpy as jnp
+
+    from trackjax import RoadInput
+    from trackjax.vehicles.inplane import InplaneModel, InplaneState, inplane_preset
+
+    params, model = inplane_preset("han2017_vehicle"), InplaneModel()
+    prep = jax.jit(model.prepare)(params)
+    c, st, b = bt.tracked_constants(params, prep.static), prep.static, a.vf_states
+    rng = np.random.default_rng(0)
+    y_st = np.concatenate([[float(st.z), 0.0, float(st.theta), 0.0], np.asarray(st.w),
+                           np.zeros(6), [0.0, 0.0]])
+    scale = np.r_[0.02, 0.3, 0.01, 0.1, [0.03] * 6, [0.5] * 6, 0.01, 0.2]
+    ys = y_st[:, None] + rng.normal(size=(18, b)) * scale[:, None]
+    qs, qds = rng.normal(size=(6, b)) * 0.02, rng.normal(size=(6, b)) * 0.3
+
+    def vf(y, q, qd):
+        s = InplaneState(y[0], y[1], y[2], y[3], y[4:10], y[10:16], y[16], y[17])
+        d = model.vector_field(0.0, s, (prep, RoadInput(q, qd)))
+        return jnp.concatenate([jnp.ravel(v) for v in d])
+
+    args = tuple(jnp.asarray(v) for v in (ys, qs, qds))
+    co = jax.jit(jax.vmap(vf, in_axes=(1, 1, 1), out_axes=1)).lower(*args).compile()
+    hlo = co.as_text()
+    trans = sum(hlo.count(k) for k in ("exponential(", "log(", "tanh(", "sqrt(", "atan2(",
+                                       "cosine(", "sine(", "log-plus-one(", "power("))
+    t_jax = _cpu(lambda: jax.block_until_ready(co(*args)))
+    t_np = _cpu(lambda: bt.vector_field_np(c, bt._unpack(ys), qs, qds))
+    line = (f"vf: per evaluation (one seed, 6 wheels), CPU ns: trackjax vmap {t_jax / b * 1e9:.0f}"
+            f", numpy vectorised {t_np / b * 1e9:.0f}")
+    if importlib.util.find_spec("numba") is not None:
+        import numba
+
+        rhs = bt._numba_kernels()[0]
+
+        @numba.njit
+        def loop(cf, x, yy, q, qd, out):
+            dy = np.empty(18)
+            s1, s2, s3, s4, s5 = (np.empty(6), np.empty(6), np.empty(6), np.empty(6),
+                                  np.empty(6))
+            for i in range(yy.shape[1]):
+                rhs(cf, x, yy[:, i].copy(), q[:, i].copy(), qd[:, i].copy(), dy, s1, s2, s3,
+                    s4, s5)
+                out[:, i] = dy
+
+        out = np.empty((18, b))
+        t_nb = _cpu(lambda: loop(c.flat, c.x, ys, qs, qds, out))
+        line += f", numba serial {t_nb / b * 1e9:.0f}"
+    print(line + f"; HLO: {hlo.count('fusion(')} fusions, {trans} transcendental ops", flush=True)
+
+
+def part_loop(a):
+    jax, params, model, u = _setup(a.seeds, a.steps)
+    from jax import lax
+
+    from trackjax import simulate
+
+    def lean(p, uu):
+        prep, y0 = model.prepare(p), model.initial_state(p, uu)
+        f = model.vector_field
+
+        def step(y, xs):
+            ua, ub, uc = xs
+
+            def axpy(h, k):
+                return jax.tree_util.tree_map(lambda yi, ki: yi + h * ki, y, k)
+
+            k1 = f(0.0, y, (prep, ua))
+            k2 = f(0.0, axpy(DT / 2, k1), (prep, ub))
+            k3 = f(0.0, axpy(DT / 2, k2), (prep, ub))
+            k4 = f(0.0, axpy(DT, k3), (prep, uc))
+            return jax.tree_util.tree_map(
+                lambda yi, w, x, z, v: yi + DT / 6 * (w + 2 * x + 2 * z + v), y, k1, k2, k3,
+                k4), None
+
+        def tm(s):
+            return jax.tree_util.tree_map(lambda v: v[s], uu)
+
+        y, _ = lax.scan(step, y0, (tm(slice(0, -1, 2)), tm(slice(1, None, 2)),
+                                   tm(slice(2, None, 2))))
+        return y.z
+
+    def sim(p, uu):
+        return simulate(model, p, uu, DT, outputs=OUTPUTS, save_every=5).y_final.z
+
+    def sim_end(p, uu):
+        return simulate(model, p, uu, DT, outputs=("z",), save_every=a.steps).y_final.z
+
+    for name, fn in (("simulate (harness outputs)", sim), ("simulate, one output", sim_end),
+                     ("lean scan, no outputs", lean)):
+        co = jax.jit(jax.vmap(fn, in_axes=(None, 0))).lower(params, u).compile()
+        t = _cpu(lambda co=co: jax.block_until_ready(co(params, u)), 2)
+        print(f"loop: B={a.seeds} {name:28s} {t / (a.seeds * a.steps) * 1e6:6.1f} us CPU per "
+              "seed-step", flush=True)
+
+
+def part_static(a):
+    jax, params, model, u = _setup(a.seeds, a.steps)
+    f = jax.jit(jax.vmap(lambda p, uu: model.initial_state(p, uu).z, in_axes=(None, 0)))
+    co = f.lower(params, u).compile()
+    t = _cpu(lambda: jax.block_until_ready(co(params, u)))
+    print(f"static: prepare + initial_state {t / a.seeds * 1e6:.0f} us CPU per seed "
+          f"({t / a.seeds / 1e4 * 1e6:.3f} us per seed-step at N = 10 000)", flush=True)
+
+
+def part_layout(a):
+    import harness
+
+    jax, params, model, u = _setup(a.seeds, a.steps)
+    from trackjax import simulate
+
+    for lay in harness.TRACKED_LAYOUTS:
+        m = harness._layout_model(model, lay)
+
+        def fn(p, uu, m=m):
+            sol = simulate(m, p, uu, DT, outputs=("gap",), save_every=5)
+            return jax.tree_util.tree_leaves(sol.y_final)[0]
+
+        t0 = time.process_time()
+        co = jax.jit(jax.vmap(fn, in_axes=(None, 0))).lower(params, u).compile()
+        tc = time.process_time() - t0
+        t = _cpu(lambda co=co: jax.block_until_ready(co(params, u)), 2)
+        print(f"layout: B={a.seeds} {lay:14s} compile {tc:5.1f} s CPU, "
+              f"{t / (a.seeds * a.steps) * 1e6:5.1f} us CPU per seed-step", flush=True)
+
+
+def part_compile(a):
+    jax, params, model, u = _setup(1, a.steps)
+    import jax.numpy as jnp
+
+    from trackjax import simulate
+    from trackjax.vehicles.inplane import inplane_replace
+
+    u = jax.tree_util.tree_map(lambda v: v[0], u)
+    y0 = jax.jit(model.initial_state)(params, u)
+
+    def timed(name, f, *args):
+        t0, c0 = time.perf_counter(), time.process_time()
+        tr = jax.jit(f).trace(*args)
+        t1 = time.perf_counter()
+        lo = tr.lower()
+        t2 = time.perf_counter()
+        lo.compile()
+        t3 = time.perf_counter()
+        print(f"compile: {name:34s} trace {t1 - t0:5.1f}  lower {t2 - t1:5.1f}  compile "
+              f"{t3 - t2:6.1f} s wall ({time.process_time() - c0:6.1f} s CPU)", flush=True)
+
+    def u_at(k):
+        return jax.tree_util.tree_map(lambda v: v[k], u)
+
+    timed("prepare", model.prepare, params)
+    timed("initial_state", model.initial_state, params, u)
+    timed("vector_field", lambda p, y: model.vector_field(0.0, y, (model.prepare(p), u_at(0))),
+          params, y0)
+    timed("simulate, y0 given", lambda p: simulate(model, p, u, DT, y0=y0, outputs=OUTPUTS,
+                                                   save_every=5).out["gap"], params)
+    timed("simulate", lambda p: simulate(model, p, u, DT, outputs=OUTPUTS,
+                                         save_every=5).out["gap"], params)
+    theta = jnp.asarray([6.8e6, 6e-3, 6.2e6, 0.85e-3])
+
+    def objective(th, chunk):
+        p = inplane_replace(params, p0=th[0], tube_diameter=th[1], tension_pressure=th[2],
+                            v0=th[3])
+        out = simulate(model, p, u, DT, outputs=OUTPUTS, save_every=5,
+                       checkpoint_chunk=chunk).out
+        return jnp.mean(out["gap"])
+
+    timed("grad (4 parameters), checkpointed", jax.grad(lambda t: objective(t, 10)), theta)
+    timed("grad (4 parameters), plain", jax.grad(lambda t: objective(t, None)), theta)
+
+
+PARTS = {"vf": part_vf, "loop": part_loop, "static": part_static, "layout": part_layout,
+         "compile": part_compile}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--parts", default=",".join(PARTS))
+    ap.add_argument("--seeds", type=int, default=1024)
+    ap.add_argument("--steps", type=int, default=400, help="N (compile part: 200 is plenty)")
+    ap.add_argument("--vf-states", type=int, default=16384)
+    a = ap.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    for name in a.parts.split(","):
+        PARTS[name](a)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
