@@ -142,7 +142,13 @@ def _jax_forward_method(per_seed, dtype, sharded=False, chunk=None):
         fn, params = per_seed(dtype)
         host = {k: np.asarray(v, dtype=dtype) for k, v in inputs.items()}
         b = next(iter(host.values())).shape[0]
-        if sharded:
+        if sharded and chunk:  # trackjax.batch: shard_map over devices, lax.map chunks in each
+            from trackjax.batch import many as batch_many
+
+            mesh = seed_mesh()
+            placed, b = shard_seeds(host, mesh)
+            f = batch_many(fn, sharding=mesh, batch_size=chunk)
+        elif sharded:
             mesh = seed_mesh()
             placed, b = shard_seeds(host, mesh)
             f = many(fn, mesh)
@@ -305,6 +311,9 @@ def quarter_car_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="C", spe
             name = f"trackjax-f{bits} sharded x{ncores}"
             methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True), "jax",
                                    tol, tol, env=shard_env)
+            name = f"trackjax-f{bits} sharded x{ncores} chunked 1024"
+            methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True, 1024),
+                                   "jax", tol, tol, env=shard_env)
     return Workload(
         name="quarter_car", metric="DLC", dt=dt, n_steps=n, make_inputs=make_inputs,
         methods=methods, reference="numpy", gradient=gradient, design=design,

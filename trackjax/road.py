@@ -294,7 +294,7 @@ def filtered_noise_stream_profile(key, road_class: str, speed, dt: float, n_step
     m, dx, sigma, phi, gain = _stream_constants(road_class, speed, dt, half_steps_per_sample, f0)
     n_samples = (2 * int(n_steps)) // m + 4
     dtype = jnp.result_type(float)
-    xi = jnp.stack([_stream_normal(key, s) for s in range(-1, n_samples - 1)]).astype(dtype)
+    xi = jax.vmap(lambda s: _stream_normal(key, s))(jnp.arange(-1, n_samples - 1)).astype(dtype)
     innov = jnp.where(jnp.arange(n_samples) == 0, sigma, gain * sigma) * xi
     _, z = lax.scan(lambda q, e: (phi * q + e, phi * q + e), jnp.zeros((), dtype), innov)
     return z, dx
