@@ -1,4 +1,4 @@
-"""Shard a batch of road seeds across devices: ``simulate_many`` (issue 7; a proposal for trackjax).
+"""Shard a batch of road seeds across devices (issue 7): the harness' use of ``trackjax.batch``.
 
 ``jax.vmap`` puts the whole seed batch on one device. On a CPU that means one thread
 runs the time loop (XLA does not split a loop body over (B,) vectors between cores), so
@@ -22,56 +22,29 @@ import sys
 
 __all__ = ["seed_mesh", "shard_seeds", "many", "simulate_many", "check"]
 
-AXIS = "seeds"
+AXIS = "seeds"  # = trackjax.batch.AXIS; jax is imported lazily (XLA_FLAGS first)
 
 
 def seed_mesh(devices=None):
-    """1-D ``Mesh`` named ``"seeds"`` over ``devices`` (default: all, across all hosts)."""
-    import jax
-    import numpy as np
-    from jax.sharding import Mesh
+    """``trackjax.batch.seed_mesh``: 1-D mesh named "seeds" (default: all devices)."""
+    from trackjax.batch import seed_mesh as _seed_mesh
 
-    devices = jax.devices() if devices is None else list(devices)
-    return Mesh(np.asarray(devices), (AXIS,))
-
-
-def _sharding(mesh):
-    from jax.sharding import NamedSharding, PartitionSpec
-
-    return NamedSharding(mesh, PartitionSpec(AXIS))
+    return _seed_mesh(devices)
 
 
 def shard_seeds(tree, mesh):
-    """Pad the leading (seed) axis of every leaf to a multiple of the mesh size and place
-    the leaves on the mesh, split along that axis. Returns (sharded tree, B)."""
-    import jax
-    import numpy as np
+    """``trackjax.batch.shard_seeds``: pad the seed axis to the mesh size and place it."""
+    from trackjax.batch import shard_seeds as _shard_seeds
 
-    leaves = jax.tree_util.tree_leaves(tree)
-    b = leaves[0].shape[0]
-    size = mesh.devices.size
-    pad = -b % size
-
-    def fix(x):
-        x = np.asarray(x)
-        if pad:
-            x = np.concatenate([x, np.repeat(x[-1:], pad, axis=0)], axis=0)
-        return jax.device_put(x, _sharding(mesh))
-
-    return jax.tree_util.tree_map(fix, tree), b
+    return _shard_seeds(tree, mesh)
 
 
 def many(fn, mesh):
-    """``jit(vmap(fn, in_axes=(None, 0)))`` with seed-sharded inputs and outputs.
+    """``fn`` over seed-sharded inputs: ``trackjax.batch.many(fn, sharding=mesh)`` (one
+    vmap per device under ``jax.shard_map``; params replicated)."""
+    from trackjax.batch import many as batch_many
 
-    fn(params, inputs_of_one_seed) -> pytree of per-seed results; params are replicated.
-    """
-    import jax
-    from jax.sharding import NamedSharding, PartitionSpec
-
-    replicated = NamedSharding(mesh, PartitionSpec())
-    return jax.jit(jax.vmap(fn, in_axes=(None, 0)),
-                   in_shardings=(replicated, _sharding(mesh)), out_shardings=_sharding(mesh))
+    return batch_many(fn, sharding=mesh)
 
 
 def simulate_many(fn, params, inputs, mesh=None):
