@@ -6,11 +6,8 @@ The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduc
 (optimize.study.reduce_study); otherwise it runs the README's default study.
 """
 
-from pathlib import Path
 
-import nbformat as nbf
-
-NB = Path(__file__).resolve().parents[1] / "notebooks"
+from notebook_io import write_notebook
 
 CELLS = [
     "md:# Design optimisation end to end (optimize/)\n\n"
@@ -55,17 +52,7 @@ CELLS = [
 
 
 def main():
-    nb = nbf.v4.new_notebook()
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    for c in CELLS:
-        if c.startswith("md:"):
-            nb.cells.append(nbf.v4.new_markdown_cell(c[3:]))
-        else:
-            nb.cells.append(nbf.v4.new_code_cell(c))
-    NB.mkdir(exist_ok=True)
-    nbf.write(nb, NB / "design_optimisation.ipynb")
-    print(NB / "design_optimisation.ipynb")
+    write_notebook("design_optimisation.ipynb", CELLS)
 
 
 if __name__ == "__main__":

@@ -5,20 +5,10 @@
 Notebooks read TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduced size.
 """
 
-from pathlib import Path
 
-import nbformat as nbf
+from notebook_io import write_notebook
 
-NB = Path(__file__).resolve().parents[1] / "notebooks"
-
-
-def write(name, cells):
-    nb = nbf.v4.new_notebook()
-    nb.cells = [nbf.v4.new_markdown_cell(c[3:]) if c.startswith("md:") else nbf.v4.new_code_cell(c)
-                for c in cells]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    nbf.write(nb, NB / name)
-
+write = write_notebook
 
 write("quarter_car.ipynb", [
     "md:# Quarter car with HPS struts (seed 003)\n\nSimulate one road, sweep the orifice "

@@ -6,11 +6,8 @@ The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduc
 (seed002.small_config: 0.5 s before and after the obstacle, dt = 2 ms).
 """
 
-from pathlib import Path
 
-import nbformat as nbf
-
-NB = Path(__file__).resolve().parents[1] / "notebooks"
+from notebook_io import write_notebook
 
 CELLS = [
     "md:# 2S1 tracked platform: torsion bars vs spiral-spring packs (seed 002)\n\n"
@@ -62,14 +59,7 @@ CELLS = [
 
 
 def main():
-    nb = nbf.v4.new_notebook()
-    nb.cells = [nbf.v4.new_markdown_cell(c[3:]) if c.startswith("md:") else nbf.v4.new_code_cell(c)
-                for c in CELLS]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    NB.mkdir(exist_ok=True)
-    nbf.write(nb, NB / "platform_2s1.ipynb")
-    print(f"written: {NB / 'platform_2s1.ipynb'}")
+    write_notebook("platform_2s1.ipynb", CELLS)
 
 
 if __name__ == "__main__":

@@ -6,11 +6,8 @@ The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduc
 every simulation goes through one compiled program (trackjax.studies.seed001.evaluate).
 """
 
-from pathlib import Path
 
-import nbformat as nbf
-
-NB = Path(__file__).resolve().parents[1] / "notebooks"
+from notebook_io import write_notebook
 
 CELLS = [
     "md:# Tracked vehicle with hydropneumatic suspension (seed 001)\n\n"
@@ -70,14 +67,7 @@ CELLS = [
 
 
 def main():
-    nb = nbf.v4.new_notebook()
-    nb.cells = [nbf.v4.new_markdown_cell(c[3:]) if c.startswith("md:") else nbf.v4.new_code_cell(c)
-                for c in CELLS]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    NB.mkdir(exist_ok=True)
-    nbf.write(nb, NB / "tracked_vehicle.ipynb")
-    print(f"written: {NB / 'tracked_vehicle.ipynb'}")
+    write_notebook("tracked_vehicle.ipynb", CELLS)
 
 
 if __name__ == "__main__":

@@ -60,9 +60,9 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 
+from trackjax._tree import register_params
 from trackjax._validate import check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.friction import seal_friction_han, stribeck_friction
 from trackjax.hydraulics.gas import P_ATM, gas_pressure
@@ -77,10 +77,6 @@ def check_polytropic_exponent(n):
     check_range("polytropic exponent n", n, 1.0, 1.67)
 
 
-def _register(cls, meta=()):
-    fields = [f.name for f in dataclasses.fields(cls)]
-    data = [f for f in fields if f not in meta]
-    return jax.tree_util.register_dataclass(cls, data_fields=data, meta_fields=list(meta))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,7 +147,7 @@ class Seed003Strut:
         return f_k + f_gas_c + f_damp
 
 
-_register(Seed003Strut, meta=("model",))
+register_params(Seed003Strut, meta=("model",))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,7 +236,7 @@ class ConsistentStrut:
         return f_gas + f_damp + f_fric + f_stop
 
 
-_register(ConsistentStrut, meta=("rod_orifice",))
+register_params(ConsistentStrut, meta=("rod_orifice",))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -333,4 +329,4 @@ class HPSUnit:
                 + self.friction_force(velocity) + self.stop_force(stroke, velocity))
 
 
-_register(HPSUnit)
+register_params(HPSUnit)

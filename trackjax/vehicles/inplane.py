@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from trackjax._tree import register_params
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.strut import HPSUnit
 from trackjax.road import wheel_inputs
@@ -76,11 +77,6 @@ G = 9.81
 INPLANE_PRESETS = ("han2017_vehicle", "solomon2011_vehicle", "halfcar_rig")
 
 
-def _register(cls, meta=()):
-    names = [f.name for f in dataclasses.fields(cls)]
-    jax.tree_util.register_dataclass(
-        cls, data_fields=[n for n in names if n not in meta], meta_fields=list(meta))
-    return cls
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,8 +140,8 @@ class LinearSpringDamper:
         return load / self.stiffness
 
 
-_register(HPSSuspension)
-_register(LinearSpringDamper)
+register_params(HPSSuspension)
+register_params(LinearSpringDamper)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,7 +198,7 @@ class InplaneParams:
         return self
 
 
-_register(InplaneParams, meta=("sides",))
+register_params(InplaneParams, meta=("sides",))
 
 
 class InplaneState(NamedTuple):

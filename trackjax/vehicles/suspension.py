@@ -67,6 +67,7 @@ import math
 import jax
 import jax.numpy as jnp
 
+from trackjax._tree import register_params
 from trackjax._validate import check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.smooth import sigmoid
 from trackjax.vehicles import kinematics as kin
@@ -84,11 +85,6 @@ __all__ = [
 DEG = math.pi / 180.0
 
 
-def _register(cls, meta=()):
-    names = [f.name for f in dataclasses.fields(cls)]
-    jax.tree_util.register_dataclass(
-        cls, data_fields=[n for n in names if n not in meta], meta_fields=list(meta))
-    return cls
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,10 +263,10 @@ class WheelDamper:
         return jnp.zeros_like(h)
 
 
-_register(RotaryArm)
-_register(TorsionBar)
-_register(SpringPack, meta=("n_springs",))
-_register(WheelDamper)
+register_params(RotaryArm)
+register_params(TorsionBar)
+register_params(SpringPack, meta=("n_springs",))
+register_params(WheelDamper)
 
 
 def dahl_loop_energy(amplitude, friction_torque, transition_angle):
