@@ -55,7 +55,7 @@ def main(argv=None):
     keys = jax.random.split(jax.random.PRNGKey(0), a.seeds)
     rows = []
     for dtype in (jnp.float64, jnp.float32):
-        def mean_dlc(theta, keys, ckpt=None):
+        def mean_dlc(theta, keys, ckpt=None, dtype=dtype):
             st = dataclasses.replace(base.strut, p0=theta[0], a13=theta[1])
             p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype),
                                        dataclasses.replace(base, strut=st))
@@ -74,10 +74,12 @@ def main(argv=None):
             c, r = timed(fn, theta, keys, repeats=a.repeats)
             rows.append({"dtype": jnp.dtype(dtype).name, "what": name, "seeds": a.seeds,
                          "steps": n, "compile_s": c, "run_s": r,
-                         "seed_steps_per_s": a.seeds * n / r, "ns_per_seed_step": r / (a.seeds * n) * 1e9})
+                         "seed_steps_per_s": a.seeds * n / r,
+                         "ns_per_seed_step": r / (a.seeds * n) * 1e9})
             print(f"{rows[-1]['dtype']:8s} {name:30s} compile {c:7.2f} s  run {r:7.3f} s  "
                   f"{rows[-1]['ns_per_seed_step']:7.1f} ns/seed-step", flush=True)
-    info = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
+    info = {"machine": platform.processor() or platform.machine(),
+            "python": platform.python_version(),
             "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "rows": rows}
     if a.json:
         with open(a.json, "w") as fh:

@@ -38,7 +38,8 @@ def test_bad_values_inside_the_run_exit_2_with_message(tmp_path, capsys):
 
 
 def test_calibrate_rejects_missing_file_and_unknown_format(tmp_path, capsys):
-    assert main(["calibrate", str(tmp_path / "nope.csv"), "--report", str(tmp_path / "r.json")]) == 2
+    report = str(tmp_path / "r.json")
+    assert main(["calibrate", str(tmp_path / "nope.csv"), "--report", report]) == 2
     assert "DATA" in capsys.readouterr().err
     bad = tmp_path / "odd.csv"
     bad.write_text("a,b,c\n1,2,3\n")
