@@ -171,6 +171,40 @@ def _jax_forward_method(per_seed, dtype, sharded=False, chunk=None):
     return setup
 
 
+def _method_table(per_seed, ivp_setup, numpy_setup, numba_setup, ivp_rtol, f32_rtol,
+                  sharded_chunked=False):
+    """The methods every workload runs: solve_ivp, numpy, numba and the trackjax rows
+    (f64/f32 plain, chunked 1024, sharded over the cores, optionally sharded + chunked).
+    ``f32_rtol``: the float32 rows' tolerance against the float64 reference."""
+    ncores = os.cpu_count() or 1
+    shard_env = (("XLA_FLAGS", f"--xla_force_host_platform_device_count={ncores}"),)
+    methods = {
+        "solve_ivp": Method("solve_ivp", ivp_setup, "solve_ivp", ivp_rtol, None,
+                            per_seed=True),
+        "numpy": Method("numpy", numpy_setup, "numpy", 1e-6, 1e-6),
+        "numba": Method("numba", numba_setup, "numba", 1e-6, 1e-6, requires="numba"),
+        "trackjax-f64": Method("trackjax-f64", _jax_forward_method(per_seed, np.float64),
+                               "jax", 1e-6, 1e-6),
+        "trackjax-f32": Method("trackjax-f32", _jax_forward_method(per_seed, np.float32),
+                               "jax", f32_rtol, f32_rtol),
+    }
+    precisions = (("64", np.float64, 1e-6), ("32", np.float32, f32_rtol))
+    for bits, dtype, tol in precisions:
+        name = f"trackjax-f{bits} chunked 1024"
+        methods[name] = Method(name, _jax_forward_method(per_seed, dtype, chunk=1024), "jax",
+                               tol, tol)
+    if ncores > 1:
+        for bits, dtype, tol in precisions:
+            name = f"trackjax-f{bits} sharded x{ncores}"
+            methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True), "jax",
+                                   tol, tol, env=shard_env)
+            if sharded_chunked:
+                name = f"trackjax-f{bits} sharded x{ncores} chunked 1024"
+                methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True, 1024),
+                                       "jax", tol, tol, env=shard_env)
+    return methods
+
+
 def _xla_temp_mb(compiled):
     try:
         return compiled.memory_analysis().temp_size_in_bytes / 2**20
@@ -290,30 +324,8 @@ def quarter_car_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="C", spe
     # statistics (measured, 3 seeds) but by up to 1e-3 over a 0.15 s window (independent
     # of atol down to 1e-12): a short run (the smoke test) gets a wider tolerance.
     ivp_rtol = 1e-3 if duration - settle >= 1.0 else 2e-3
-    ncores = os.cpu_count() or 1
-    shard_env = (("XLA_FLAGS", f"--xla_force_host_platform_device_count={ncores}"),)
-    methods = {
-        "solve_ivp": Method("solve_ivp", ivp_setup, "solve_ivp", ivp_rtol, None,
-                            per_seed=True),
-        "numpy": Method("numpy", numpy_setup, "numpy", 1e-6, 1e-6),
-        "numba": Method("numba", numba_setup, "numba", 1e-6, 1e-6, requires="numba"),
-        "trackjax-f64": Method("trackjax-f64", _jax_forward_method(per_seed, np.float64),
-                               "jax", 1e-6, 1e-6),
-        "trackjax-f32": Method("trackjax-f32", _jax_forward_method(per_seed, np.float32),
-                               "jax", 1e-3, 1e-3),
-    }
-    for bits, dtype, tol in (("64", np.float64, 1e-6), ("32", np.float32, 1e-3)):
-        name = f"trackjax-f{bits} chunked 1024"
-        methods[name] = Method(name, _jax_forward_method(per_seed, dtype, chunk=1024), "jax",
-                               tol, tol)
-    if ncores > 1:
-        for bits, dtype, tol in (("64", np.float64, 1e-6), ("32", np.float32, 1e-3)):
-            name = f"trackjax-f{bits} sharded x{ncores}"
-            methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True), "jax",
-                                   tol, tol, env=shard_env)
-            name = f"trackjax-f{bits} sharded x{ncores} chunked 1024"
-            methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True, 1024),
-                                   "jax", tol, tol, env=shard_env)
+    methods = _method_table(per_seed, ivp_setup, numpy_setup, numba_setup, ivp_rtol, 1e-3,
+                            sharded_chunked=True)
     return Workload(
         name="quarter_car", metric="DLC", dt=dt, n_steps=n, make_inputs=make_inputs,
         methods=methods, reference="numpy", gradient=gradient, design=design,
@@ -533,28 +545,8 @@ def tracked_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="E", speed=4
     # solve_ivp integrates the linearly interpolated road exactly, RK4 at dt sees it at the
     # stage times only: a slightly different problem (see the README for the measured gap).
     ivp_rtol = 2e-3 if duration - settle >= 1.0 else 1e-2
-    ncores = os.cpu_count() or 1
-    shard_env = (("XLA_FLAGS", f"--xla_force_host_platform_device_count={ncores}"),)
-    methods = {
-        "solve_ivp": Method("solve_ivp", ivp_setup, "solve_ivp", ivp_rtol, None,
-                            per_seed=True),
-        "numpy": Method("numpy", numpy_setup, "numpy", 1e-6, 1e-6),
-        "numba": Method("numba", numba_setup, "numba", 1e-6, 1e-6, requires="numba"),
-        "trackjax-f64": Method("trackjax-f64", _jax_forward_method(per_seed, np.float64),
-                               "jax", 1e-6, 1e-6),
-        "trackjax-f32": Method("trackjax-f32", _jax_forward_method(per_seed, np.float32),
-                               "jax", TRACKED_F32_RTOL, TRACKED_F32_RTOL),
-    }
-    for bits, dtype, tol in (("64", np.float64, 1e-6), ("32", np.float32, TRACKED_F32_RTOL)):
-        name = f"trackjax-f{bits} chunked 1024"
-        methods[name] = Method(name, _jax_forward_method(per_seed, dtype, chunk=1024), "jax",
-                               tol, tol)
-    if ncores > 1:
-        for bits, dtype, tol in (("64", np.float64, 1e-6), ("32", np.float32,
-                                                           TRACKED_F32_RTOL)):
-            name = f"trackjax-f{bits} sharded x{ncores}"
-            methods[name] = Method(name, _jax_forward_method(per_seed, dtype, True), "jax",
-                                   tol, tol, env=shard_env)
+    methods = _method_table(per_seed, ivp_setup, numpy_setup, numba_setup, ivp_rtol,
+                            TRACKED_F32_RTOL)
     return Workload(
         name="tracked_inplane", metric="J", dt=dt, n_steps=n, make_inputs=make_inputs,
         methods=methods, reference="numpy", gradient=gradient, design=design,

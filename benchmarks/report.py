@@ -302,14 +302,7 @@ def _targets(record, rows):
             g = (1.0 if r["B"] == 1024 else 1.3) if "f64" in r["method"] else \
                 (2.0 if r["B"] == 1024 else 3.0)
             speed(r["method"], r["B"], g, f"(extra) {r['method']} ≥ {g:g}× numba at B={r['B']}")
-    ivp = record.get("ivp")
-    if ivp and "run_s" in ivp:
-        best = [r for r in rows if r["method"] == "trackjax-f64" and "run_s" in r]
-        if best:
-            r = max(best, key=lambda r: r["B"])
-            ratio = r["seed_steps_per_s"] / (record["n_steps"] / ivp["run_s"])
-            out.append((f"trackjax-f64 throughput ≥ 1000× per-seed solve_ivp (B={r['B']})",
-                        f"{ratio:.0f}×", ratio >= 1000))
+    out += _ivp_target(record, rows)
     grads = [g for g in record["grad_rows"] if "run_s" in g]
     if grads:
         b = max(g["B"] for g in grads)
@@ -339,6 +332,18 @@ def _targets(record, rows):
     return out
 
 
+def _ivp_target(record, rows):
+    """Target: trackjax-f64 throughput >= 1000x per-seed solve_ivp, at the largest B run."""
+    ivp = record.get("ivp")
+    best = [r for r in rows if r["method"] == "trackjax-f64" and "run_s" in r]
+    if not (ivp and "run_s" in ivp and best):
+        return []
+    r = max(best, key=lambda r: r["B"])
+    ratio = r["seed_steps_per_s"] / (record["n_steps"] / ivp["run_s"])
+    return [(f"trackjax-f64 throughput ≥ 1000× per-seed solve_ivp (B={r['B']})",
+             f"{ratio:.0f}×", ratio >= 1000)]
+
+
 def _targets_tracked(record, rows):
     """Issue 7 targets for the tracked vehicle (same run, ratios at the same B)."""
     out = []
@@ -353,14 +358,7 @@ def _targets_tracked(record, rows):
                 and "run_s" in r and t_n:
             out.append((f"(extra) {r['method']} ≥ 1× numba at B={b}",
                         f"{t_n / r['run_s']:.2f}×", t_n / r["run_s"] >= 1.0))
-    ivp = record.get("ivp")
-    if ivp and "run_s" in ivp:
-        best = [r for r in rows if r["method"] == "trackjax-f64" and "run_s" in r]
-        if best:
-            r = max(best, key=lambda r: r["B"])
-            ratio = r["seed_steps_per_s"] / (record["n_steps"] / ivp["run_s"])
-            out.append((f"trackjax-f64 throughput ≥ 1000× per-seed solve_ivp (B={r['B']})",
-                        f"{ratio:.0f}×", ratio >= 1000))
+    out += _ivp_target(record, rows)
     grads = [g for g in record["grad_rows"] if "run_s" in g]
     ck_all = [g for g in grads if g["chunk"] is not None]
     if ck_all:
