@@ -30,7 +30,6 @@ state; float64 needs ``jax.config.update("jax_enable_x64", True)``.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -39,6 +38,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_positive
 
 __all__ = ["InputStream", "Solution", "simulate", "half_step_times", "n_steps_of"]
@@ -63,7 +63,7 @@ class Solution(NamedTuple):
     stats: dict | None = None
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class InputStream:
     """Inputs generated inside the time loop instead of stored on the half-step grid.
 
@@ -80,13 +80,9 @@ class InputStream:
     """
 
     state: Any
-    advance: Callable = dataclasses.field(metadata={"static": True})
-    emit: Callable = dataclasses.field(metadata={"static": True})
-    n_steps: int = dataclasses.field(metadata={"static": True})
-
-
-jax.tree_util.register_dataclass(InputStream, data_fields=["state"],
-                                 meta_fields=["advance", "emit", "n_steps"])
+    advance: Callable = static_field()
+    emit: Callable = static_field()
+    n_steps: int = static_field()
 
 
 def half_step_times(t_end: float, dt: float, t0: float = 0.0):

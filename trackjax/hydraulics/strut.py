@@ -68,14 +68,13 @@ in compression). A vehicle applies +F to the body and -F to the axle / arm.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import lax
 
-from trackjax._tree import register_params
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.friction import seal_friction_han, stribeck_friction
 from trackjax.hydraulics.gas import P_ATM, gas_pressure, thermal_gas_pressure, thermal_gas_rhs
@@ -92,9 +91,7 @@ def check_polytropic_exponent(n):
     check_range("polytropic exponent n", n, 1.0, 1.67)
 
 
-
-
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class Seed003Strut:
     """Seed 003 strut Model 1 or Model 2 as written (deviation model about static).
 
@@ -127,8 +124,8 @@ class Seed003Strut:
     stop_stiffness: float = 2.0e7
     stop_damping: float = 2.0e4
     stop_width: float = 5.0e-4
-    model: int = 1
-    end_stops: bool = True
+    model: int = static_field(1)
+    end_stops: bool = static_field(True)
 
     uses_gravity = False  # eqs. 15-16 are written about the static equilibrium
 
@@ -185,10 +182,7 @@ class Seed003Strut:
         return force
 
 
-register_params(Seed003Strut, meta=("model", "end_stops"))
-
-
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class ConsistentStrut:
     """Physically consistent gas-oil strut with seed-003 geometry (see module doc).
 
@@ -227,7 +221,7 @@ class ConsistentStrut:
     c_viscous: float = 0.0
     friction_width: float = 1.0e-3
     p_atm: float = P_ATM
-    rod_orifice: bool = False
+    rod_orifice: bool = static_field(False)
 
     uses_gravity = True
 
@@ -274,9 +268,6 @@ class ConsistentStrut:
         return f_gas + f_damp + f_fric + f_stop
 
 
-register_params(ConsistentStrut, meta=("rod_orifice",))
-
-
 GAS_MODELS = ("polytropic", "thermal", "thermal_real")
 PAPER_AS_WRITTEN = {"oil_column": False, "cavitation": False, "gas_model": "polytropic"}
 
@@ -294,7 +285,7 @@ class HPSState(NamedTuple):
     temp: jax.Array | None = None
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class HPSUnit:
     """Seed-001 hydropneumatic unit: cylinder + damping tube + accumulator (section 2.3).
 
@@ -431,9 +422,9 @@ class HPSUnit:
     gas_gamma: float = 1.4
     wall_temperature: float = 293.15
     charge_temperature: float = 293.15
-    oil_column: bool = True
-    cavitation: bool = True
-    gas_model: str = "thermal"
+    oil_column: bool = static_field(True)
+    cavitation: bool = static_field(True)
+    gas_model: str = static_field("thermal")
 
     uses_gravity = True
 
@@ -631,4 +622,3 @@ _REST_NEWTON = 8  # Newton steps of rest_state without gradient: 4 converge to ~
 # the static strokes, but past the bump stop (s = 0.19 m, p_g ~ 86 MPa) 4 leave 0.4 % and
 # 8 converge (tests/test_inplane.py, lever checks up to f = 0.37 m)
 
-register_params(HPSUnit, meta=("oil_column", "cavitation", "gas_model"))

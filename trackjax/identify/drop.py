@@ -58,6 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import least_squares
 
+from trackjax._struct import params_dataclass, static_field
 from trackjax.hydraulics.friction import stribeck_friction
 from trackjax.hydraulics.smooth import softplus
 from trackjax.identify.data import LvmRecord
@@ -101,7 +102,7 @@ HalfCarState.__doc__ = """Deviation from static equilibrium: z [m], phi [rad] (L
 u_l, u_r [m] (up); vz, vphi, vu_l, vu_r their rates. Scalars (DESIGN.md item 11)."""
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class DropData:
     """t: sample times (n,) [s]; meas: (4, n) [m] (CHANNELS order); pre: (4,) readings at
     rest before release [m]; final: (4,) last-0.3-s means [m]; weights: (4,) [1/m^2];
@@ -113,19 +114,14 @@ class DropData:
     pre: jax.Array
     final: jax.Array
     weights: jax.Array
-    t_release0: float
-    n_steps: int
-    dt_sim: float
-    t_settle: float
-    onset_s: float | None
-    source: str = ""
+    t_release0: float = static_field()
+    n_steps: int = static_field()
+    dt_sim: float = static_field()
+    t_settle: float = static_field()
+    onset_s: float | None = static_field()
+    source: str = static_field("")
 
     n = property(lambda self: int(self.t.shape[0]))
-
-
-jax.tree_util.register_dataclass(
-    DropData, data_fields=["t", "meas", "pre", "final", "weights"],
-    meta_fields=["t_release0", "n_steps", "dt_sim", "t_settle", "onset_s", "source"])
 
 
 def make_drop_data(t, meas, pre, t_release0, *, onset_s=None, t_settle=None, dt_sim=2e-3,

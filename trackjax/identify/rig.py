@@ -60,6 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive
 from trackjax.hydraulics.gas import P_ATM
 from trackjax.hydraulics.restriction import tube_area, tube_dp
@@ -81,7 +82,7 @@ __all__ = ["RigData", "rig_data", "savgol", "savgol_cutoff", "default_window", "
 T_DEFAULT = 293.15  # placeholder temperature without a temperature channel [K]
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class RigData:
     """Rig record as a pytree (arrays are leaves; the flags are static).
 
@@ -96,8 +97,8 @@ class RigData:
     T: jax.Array
     F: jax.Array
     dt: jax.Array
-    has_temperature: bool = False
-    smooth_window: int = 0
+    has_temperature: bool = static_field(False)
+    smooth_window: int = static_field(0)
 
     n = property(lambda self: int(self.t.shape[0]))
 
@@ -110,10 +111,6 @@ class RigData:
         return cls(t, arr(x), arr(v), arr(a), T, arr(0.0 if F is None else F),
                    jnp.asarray(float(np.median(np.diff(np.asarray(t))))),
                    temperature_K is not None, 0)
-
-
-jax.tree_util.register_dataclass(RigData, data_fields=["t", "x", "v", "a", "T", "F", "dt"],
-                                 meta_fields=["has_temperature", "smooth_window"])
 
 
 def _savgol_rows(window, polyorder, deriv, at):
@@ -428,7 +425,7 @@ class GasDamperRig(_StrutRig):
         return th["m_inertia"]
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class _RigStrut:
     """Linear strut about static equilibrium (+ optional friction and bump stop)."""
 
@@ -448,10 +445,6 @@ class _RigStrut:
         return (self.k * s + self.c * v
                 + fx.friction_force(v, self.f_c, self.df_s, self.v_s, self.friction_width)
                 + fx.stop_force(s, self.x_stop, self.k_stop, self.stop_width))
-
-
-jax.tree_util.register_dataclass(_RigStrut, data_fields=[f.name for f in dataclasses.fields(
-    _RigStrut)], meta_fields=[])
 
 
 class QuarterCarRig(_Rig):

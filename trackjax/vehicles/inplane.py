@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from trackjax._tree import register_params
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.strut import HPSState, HPSUnit
 from trackjax.road import wheel_inputs
@@ -86,9 +86,7 @@ G = 9.81
 INPLANE_PRESETS = ("han2017_vehicle", "solomon2011_vehicle", "halfcar_rig")
 
 
-
-
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class HPSSuspension:
     """Seed-001 HPS unit on the trailing arm. unit: HPSUnit; arm: TrailingArmParams."""
 
@@ -148,7 +146,7 @@ class HPSSuspension:
         return s / i_j
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class LinearSpringDamper:
     """F = k f + c f' at the wheel. stiffness k [N/m], damping c [N s/m]; f from free length."""
 
@@ -173,16 +171,12 @@ class LinearSpringDamper:
         return load / self.stiffness
 
 
-register_params(HPSSuspension)
-register_params(LinearSpringDamper)
-
-
 def _hydraulic(sus) -> bool:
     """True for an HPS suspension whose units carry hydraulic states (static config)."""
     return isinstance(sus, HPSSuspension) and sus.has_state
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class InplaneParams:
     """In-plane vehicle (SI). Per-side quantities are for one road wheel of one side.
 
@@ -206,7 +200,7 @@ class InplaneParams:
     contact: trk.ContactParams
     track: object = None
     gravity: float = G
-    sides: int = 2
+    sides: int = static_field(2)
 
     @property
     def n_wheels(self) -> int:
@@ -234,9 +228,6 @@ class InplaneParams:
         if self.track is not None:
             self.track.validate()
         return self
-
-
-register_params(InplaneParams, meta=("sides",))
 
 
 class InplaneState(NamedTuple):

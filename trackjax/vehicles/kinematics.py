@@ -81,6 +81,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trackjax._struct import params_dataclass
 from trackjax._validate import check_positive, check_range
 
 __all__ = [
@@ -123,7 +124,7 @@ EXTENDED_LENGTH_ESTIMATE = 0.55
 """Pin-to-pin cylinder length at full extension [m] (estimate, see module docstring)."""
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class TrailingArmParams:
     """Trailing arm with crank and actuation cylinder (SI, scalars; module docstring).
 
@@ -168,13 +169,6 @@ class TrailingArmParams:
                 "[alpha_rebound, alpha_bump]"
             )
         return self
-
-
-jax.tree_util.register_dataclass(
-    TrailingArmParams,
-    data_fields=[f.name for f in dataclasses.fields(TrailingArmParams)],
-    meta_fields=[],
-)
 
 
 # ----------------------------------------------------------------------- kinematics

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from trackjax._struct import params_dataclass
 from trackjax._validate import check_choice, check_nonnegative, check_positive
 from trackjax.road import RoadInput, wheel_inputs
 from trackjax.vehicles import track as trk
@@ -70,7 +71,7 @@ PLATFORM_CONFIGS = ("basic", "first_modernised", "second_modernised")
 _SPRINGS = (TorsionBar, SpringPack)
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class AxleSet:
     """The N axles' suspension elements stacked into arrays (one element per axle, the same
     on both sides), so that the physics is written once over the wheel axis and every
@@ -154,11 +155,7 @@ class AxleSet:
         return self.spring.travel_guess(load)
 
 
-jax.tree_util.register_dataclass(
-    AxleSet, data_fields=[f.name for f in dataclasses.fields(AxleSet)], meta_fields=[])
-
-
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class PlatformParams:
     """Two-track platform (SI). Per-wheel quantities are for one road wheel.
 
@@ -209,11 +206,6 @@ class PlatformParams:
         if self.track is not None:
             self.track.validate()
         return self
-
-
-jax.tree_util.register_dataclass(
-    PlatformParams, data_fields=[f.name for f in dataclasses.fields(PlatformParams)],
-    meta_fields=[])
 
 
 class PlatformState(NamedTuple):

@@ -50,6 +50,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_nonnegative, check_positive
 from trackjax.hydraulics.smooth import softplus
 from trackjax.hydraulics.strut import Seed003Strut
@@ -69,7 +70,7 @@ class QuarterCarState(NamedTuple):
     v_a: jax.Array
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class QuarterCarParams:
     """Quarter-car parameters (SI, scalars).
 
@@ -92,7 +93,7 @@ class QuarterCarParams:
     gravity: float = G
     tire_contact_length: float = 0.0
     tire_lift_width: float = 100.0
-    tire_lift_off: bool = True
+    tire_lift_off: bool = static_field(True)
 
     def validate(self):
         check_positive("body_mass", self.body_mass, "kg")
@@ -110,14 +111,6 @@ class QuarterCarParams:
     def static_load(self):
         """Static tyre load F_s = (m_a + m_b) g [N] (denominator of seed 003 eq. 18)."""
         return (self.body_mass + self.axle_mass) * self.gravity
-
-
-jax.tree_util.register_dataclass(
-    QuarterCarParams,
-    data_fields=["body_mass", "axle_mass", "tire_stiffness", "tire_damping", "strut", "gravity",
-                 "tire_contact_length", "tire_lift_width"],
-    meta_fields=["tire_lift_off"],
-)
 
 
 def static_stroke(strut, load, s_hi=None, n_bisect=60, n_newton=3):

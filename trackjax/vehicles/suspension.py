@@ -61,13 +61,13 @@ Static angle: all springs are free at ``free_angle`` (default: the arm at full r
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from trackjax._tree import register_params
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.smooth import sigmoid
 from trackjax.vehicles import kinematics as kin
@@ -85,9 +85,7 @@ __all__ = [
 DEG = math.pi / 180.0
 
 
-
-
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class RotaryArm:
     """Trailing road-wheel arm of a rotary spring (SI scalars).
 
@@ -106,8 +104,11 @@ class RotaryArm:
         check_positive("arm.arm_length", self.arm_length, "m")
         check_range("arm.alpha_rebound", self.alpha_rebound, -0.5 * math.pi, 0.5 * math.pi,
                     "rad", lo_open=True, hi_open=True)
-        check_range("arm.alpha_bump", self.alpha_bump, float(self.alpha_rebound), 0.5 * math.pi,
+        check_range("arm.alpha_bump", self.alpha_bump, -0.5 * math.pi, 0.5 * math.pi,
                     "rad", lo_open=True, hi_open=True)
+        if np.any(np.asarray(self.alpha_bump) <= np.asarray(self.alpha_rebound)):
+            raise ValueError(f"arm.alpha_bump = {self.alpha_bump!r} rad is out of range; "
+                             f"allowed: > arm.alpha_rebound = {self.alpha_rebound!r} rad")
         return self
 
     def angle(self, f):
@@ -146,7 +147,7 @@ class _Rotary:
         return r * da
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class TorsionBar(_Rotary):
     """Linear torsion bar on a trailing arm: M = K (alpha - alpha_free).
 
@@ -177,7 +178,7 @@ class TorsionBar(_Rotary):
         return jnp.zeros_like(h)
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class SpringPack(_Rotary):
     """Logarithmic spiral-spring pack: n springs in parallel, Dahl friction (module doc (b)).
 
@@ -194,7 +195,7 @@ class SpringPack(_Rotary):
     arm: RotaryArm
     rate_width: float = 0.01
     free_angle: float | None = None
-    n_springs: int = 15
+    n_springs: int = static_field(15)
 
     @property
     def total_stiffness(self):
@@ -229,7 +230,7 @@ class SpringPack(_Rotary):
         return (self.friction_torque * omega - abs_omega * h) / a_c
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class WheelDamper:
     """Two-slope lever damper at the wheel (module doc (c)); added to an axle's spring.
 
@@ -261,12 +262,6 @@ class WheelDamper:
 
     def hysteresis_rate(self, f, fdot, h):
         return jnp.zeros_like(h)
-
-
-register_params(RotaryArm)
-register_params(TorsionBar)
-register_params(SpringPack, meta=("n_springs",))
-register_params(WheelDamper)
 
 
 def dahl_loop_energy(amplitude, friction_torque, transition_angle):

@@ -84,10 +84,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_nonnegative, check_positive
 from trackjax.hydraulics.smooth import softplus
 
@@ -107,7 +107,7 @@ __all__ = [
 ]
 
 
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class ContactParams:
     """Wheel-track-ground pad of one road wheel (one side), SI scalars.
 
@@ -129,12 +129,7 @@ class ContactParams:
         return self
 
 
-jax.tree_util.register_dataclass(
-    ContactParams, data_fields=[f.name for f in dataclasses.fields(ContactParams)],
-    meta_fields=[])
-
-
-@dataclasses.dataclass(frozen=True)
+@params_dataclass
 class TrackParams:
     """One track (one side), SI scalars; see the module docstring for the equations.
 
@@ -161,8 +156,8 @@ class TrackParams:
     span_mass: float
     span_damping: float
     tension_width: float = 200.0
-    sprocket_front: bool = False
-    filter_length: float = 0.0
+    sprocket_front: bool = static_field(False)
+    filter_length: float = static_field(0.0)
 
     def validate(self):
         check_positive("track.tension_pressure", self.tension_pressure, "Pa")
@@ -176,13 +171,6 @@ class TrackParams:
         check_nonnegative("track.span_damping", self.span_damping, "N s/m")
         check_nonnegative("track.filter_length", self.filter_length, "m")
         return self
-
-
-jax.tree_util.register_dataclass(
-    TrackParams,
-    data_fields=[f.name for f in dataclasses.fields(TrackParams)
-                 if f.name not in ("sprocket_front", "filter_length")],
-    meta_fields=["sprocket_front", "filter_length"])
 
 
 # ---------------------------------------------------------------------- (a) contact
