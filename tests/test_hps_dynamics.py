@@ -26,6 +26,7 @@ from scipy.integrate import quad, solve_ivp
 from trackjax import stepsize
 from trackjax.hydraulics.realgas import bwr_density, bwr_pressure
 from trackjax.hydraulics.strut import PAPER_AS_WRITTEN, HPSState, HPSUnit
+from trackjax.protocols import Model
 from trackjax.road import RoadInput, profile_spectral
 from trackjax.simulate import simulate
 from trackjax.vehicles import kinematics as kin
@@ -39,7 +40,7 @@ class Drive(NamedTuple):
     v: jax.Array  # stroke rate [m/s]
 
 
-class DrivenUnit:
+class DrivenUnit(Model):
     """One HPSUnit on a prescribed stroke (a displacement-controlled rig), trackjax model."""
 
     def initial_state(self, unit, inputs):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tests._helpers import sine_road
+from trackjax.protocols import Model
 from trackjax.road import RoadInput
 from trackjax.simulate import simulate
 from trackjax.stepsize import (
@@ -40,7 +41,7 @@ def test_limit_is_where_rk4_starts_to_grow():
     lam = omega * (-zeta + 1j * math.sqrt(1 - zeta**2))
     dt_max = max_stable_dt([lam, lam.conjugate()])
 
-    class Osc:
+    class Osc(Model):
         def initial_state(self, params, inputs):
             return (jnp.asarray(1.0), jnp.asarray(0.0))
 

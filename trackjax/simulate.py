@@ -246,7 +246,7 @@ def simulate(
     if chunk % save_every:
         raise ValueError(f"save_every = {save_every} must divide checkpoint_chunk = {chunk}")
 
-    run_params = model.prepare(params) if hasattr(model, "prepare") else params
+    run_params = model.prepare(params)
     step = _make_step(model.vector_field, run_params, dt, method)
     fdtype = dtype or jnp.result_type(float)
     t_start = t0 + dt * jnp.arange(n, dtype=fdtype)

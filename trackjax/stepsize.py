@@ -76,8 +76,7 @@ def linear_eigenvalues(model, params, inputs, states=None) -> dict:
     if states is None:
         y0 = _initial_state(model, params, first)
         states = {"static equilibrium": y0}
-        if hasattr(model, "linearisation_states"):
-            states.update(model.linearisation_states(prepared, y0))
+        states.update(model.linearisation_states(prepared, y0))
     flats = jnp.stack([ravel_pytree(y)[0] for y in states.values()])
     template = next(iter(states.values()))
     jac = np.asarray(_jacobians(model, template, flats, prepared, u0), dtype=float)
@@ -88,7 +87,7 @@ def linear_eigenvalues(model, params, inputs, states=None) -> dict:
 # (and shapes) reuses the compiled code
 @partial(jax.jit, static_argnums=0)
 def _prepare(model, params):
-    return model.prepare(params) if hasattr(model, "prepare") else params
+    return model.prepare(params)
 
 
 @partial(jax.jit, static_argnums=0)

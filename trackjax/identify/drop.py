@@ -66,6 +66,7 @@ from trackjax.identify.diagnose import diagnose, explain_remaining, rank_candida
 from trackjax.identify.fit import fit_least_squares, nrmse
 from trackjax.identify.loop import split_three
 from trackjax.identify.params import ParamSpec
+from trackjax.protocols import Model
 from trackjax.simulate import simulate
 
 __all__ = ["RIG", "CHANNELS", "DROP_EFFECTS", "DropData", "drop_data", "make_drop_data",
@@ -192,7 +193,7 @@ def _hermite(pos, vel, tau, dt):
 
 
 @dataclasses.dataclass(frozen=True)
-class HalfCarDropRig:
+class HalfCarDropRig(Model):
     """Drop-rig model for fit_least_squares: ``param_spec(data)``, ``predict(theta, data)
     -> (4n,)`` [m] (channels concatenated in CHANNELS order); also the simulate.py model
     (vector field of the module docstring, params a dict of scalars, effects static).

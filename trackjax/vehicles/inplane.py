@@ -64,6 +64,7 @@ from jax import lax
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.strut import HPSState, HPSUnit
+from trackjax.protocols import Model
 from trackjax.road import wheel_inputs
 from trackjax.vehicles import kinematics as kin
 from trackjax.vehicles import track as trk
@@ -373,7 +374,7 @@ def _solve_static(p, q, x0, l_st, t_fixed, n_steps):
     return x - jnp.linalg.solve(jac, res(p, x))
 
 
-class InplaneModel:
+class InplaneModel(Model):
     """Model object (DESIGN.md item 4); inputs: RoadInput(q, qdot), each (2N+1, n_wheels).
 
     n_newton: Newton steps of the level-ground solve of ``prepare``; n_start: those of

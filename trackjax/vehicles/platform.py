@@ -43,6 +43,7 @@ from jax import lax
 
 from trackjax._struct import params_dataclass
 from trackjax._validate import check_choice, check_nonnegative, check_positive
+from trackjax.protocols import Model
 from trackjax.road import RoadInput, wheel_inputs
 from trackjax.vehicles import track as trk
 from trackjax.vehicles.suspension import (
@@ -321,7 +322,7 @@ def _guess(p, q):
                             w.reshape(-1)])
 
 
-class PlatformModel:
+class PlatformModel(Model):
     """Model object (DESIGN.md item 4); inputs: RoadInput(q, qdot), each (2N+1, 2, n)."""
 
     def __init__(self, n_newton: int = 30, n_start: int = 8):

@@ -54,6 +54,7 @@ from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_nonnegative, check_positive
 from trackjax.hydraulics.smooth import softplus
 from trackjax.hydraulics.strut import Seed003Strut
+from trackjax.protocols import Model
 
 __all__ = ["QuarterCarParams", "QuarterCarState", "QuarterCar", "static_stroke",
            "quarter_car_preset", "STRUT_KINDS"]
@@ -143,7 +144,7 @@ def static_stroke(strut, load, s_hi=None, n_bisect=60, n_newton=3):
     return s
 
 
-class QuarterCar:
+class QuarterCar(Model):
     """Model object (DESIGN.md item 4); inputs are a RoadInput(q, qdot) on the half-step grid."""
 
     # equal to every other instance (it holds no configuration): programs that take the
