@@ -363,7 +363,9 @@ def _tracked_preset(unit):
 
     if unit not in TRACKED_UNITS:
         raise ValueError(f"tracked unit {unit!r}; allowed: {', '.join(TRACKED_UNITS)}")
-    return inplane_preset("han2017_vehicle", **(PAPER_AS_WRITTEN if unit == "paper" else {}))
+    unit_fields = PAPER_AS_WRITTEN if unit == "paper" else {}
+    return inplane_preset("han2017_vehicle",
+                          overrides={f"suspension.unit.{k}": v for k, v in unit_fields.items()})
 
 
 def _layout_model(model, layout):
@@ -443,9 +445,9 @@ def tracked_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="E", speed=4
     import jax
     import jax.numpy as jnp
 
-    from trackjax import RoadInput, simulate
+    from trackjax import RoadInput, replace, simulate
     from trackjax.road import profile_spectral
-    from trackjax.vehicles.inplane import InplaneModel, inplane_inputs, inplane_replace
+    from trackjax.vehicles.inplane import InplaneModel, inplane_inputs
 
     n = int(round(duration / dt))
     k0 = int(round(settle / dt))
@@ -454,7 +456,8 @@ def tracked_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="E", speed=4
                          f"duration and both multiples of save_every * dt")
     base = _tracked_preset(unit)  # the baselines implement both units (their flags)
     model = InplaneModel()
-    design = ("p0", "tube_diameter", "tension_pressure", "v0")
+    design = ("suspension.unit.p0", "suspension.unit.tube_diameter", "track.tension_pressure",
+              "suspension.unit.v0")
     outputs = ("gap", "wheel_force_dyn", "span_jump")
     consts_cache = []
 
@@ -528,7 +531,7 @@ def tracked_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="E", speed=4
             placed = jax.device_put({k: inputs[k] for k in ("q", "qdot")})
 
             def objective(th, p, inp):
-                p = inplane_replace(p, **dict(zip(design, th, strict=True)))
+                p = replace(p, dict(zip(design, th, strict=True)))
                 return jnp.mean(jax.vmap(fn, in_axes=(None, 0))(p, inp)[0])
 
             t0 = time.perf_counter()

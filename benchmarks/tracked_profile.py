@@ -196,8 +196,7 @@ def part_compile(a):
     jax, params, model, u = _setup(1, a.steps, a.unit)
     import jax.numpy as jnp
 
-    from trackjax import simulate
-    from trackjax.vehicles.inplane import inplane_replace
+    from trackjax import replace, simulate
 
     u = jax.tree_util.tree_map(lambda v: v[0], u)
     y0 = jax.jit(model.initial_state)(params, u)
@@ -227,8 +226,12 @@ def part_compile(a):
     theta = jnp.asarray([6.8e6, 6e-3, 6.2e6, 0.85e-3])
 
     def objective(th, chunk):
-        p = inplane_replace(params, p0=th[0], tube_diameter=th[1], tension_pressure=th[2],
-                            v0=th[3])
+        p = replace(params, {
+            "suspension.unit.p0": th[0],
+            "suspension.unit.tube_diameter": th[1],
+            "track.tension_pressure": th[2],
+            "suspension.unit.v0": th[3],
+        })
         out = simulate(model, p, u, DT, outputs=OUTPUTS, save_every=5,
                        checkpoint_chunk=chunk).out
         return jnp.mean(out["gap"])

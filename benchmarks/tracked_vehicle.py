@@ -58,6 +58,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from trackjax import replace  # noqa: E402
 from trackjax.hydraulics.strut import PAPER_AS_WRITTEN  # noqa: E402
 from trackjax.road import profile_spectral  # noqa: E402
 from trackjax.simulate import best_chunk, simulate  # noqa: E402
@@ -65,7 +66,6 @@ from trackjax.vehicles.inplane import (  # noqa: E402
     InplaneModel,
     inplane_inputs,
     inplane_preset,
-    inplane_replace,
 )
 
 MODEL = InplaneModel()
@@ -83,7 +83,11 @@ def make_inputs(params, n_seeds, duration):
 
 
 def objective(base, theta, u, n, dtype, chunk):
-    p = inplane_replace(base, p0=theta[0], tube_diameter=theta[1], tension_pressure=theta[2])
+    p = replace(base, {
+        "suspension.unit.p0": theta[0],
+        "suspension.unit.tube_diameter": theta[1],
+        "track.tension_pressure": theta[2],
+    })
     k0 = int(round(SETTLE / (DT * SAVE)))
     load = MODEL.prepare(p).static.wheel_load
     o = simulate(MODEL, p, u, DT, outputs=("gap", "wheel_force_dyn", "span_jump"),
@@ -116,7 +120,9 @@ def _time(compiled, args, repeats):
 
 def main():
     load0 = os.getloadavg()
-    base = inplane_preset("han2017_vehicle", **(PAPER_AS_WRITTEN if ARGS.unit == "paper" else {}))
+    unit_fields = PAPER_AS_WRITTEN if ARGS.unit == "paper" else {}
+    base = inplane_preset(
+        "han2017_vehicle", overrides={f"suspension.unit.{k}": v for k, v in unit_fields.items()})
     u_np, n = make_inputs(base, ARGS.seeds, ARGS.duration)
     chunk = best_chunk(n)
     rows = []

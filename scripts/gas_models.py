@@ -35,10 +35,11 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
 
+    from trackjax import replace
     from trackjax.hydraulics.realgas import compressibility
     from trackjax.simulate import simulate
     from trackjax.studies import seed001
-    from trackjax.vehicles.inplane import InplaneModel, inplane_preset, inplane_replace
+    from trackjax.vehicles.inplane import InplaneModel, inplane_preset
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=8, help="road seeds (default 8)")
@@ -57,10 +58,10 @@ def main(argv=None) -> int:
     for p0_mpa in (2.0, 6.8, 10.0):
         for gas in GAS_MODELS:
             t0 = time.time()
-            p = inplane_replace(base, gas_model=gas)
+            p = replace(base, {"suspension.unit.gas_model": gas})
             res = seed001.evaluate([seed001.nominal_point("iso:E", a.speed_kmh, p0_mpa=p0_mpa)],
                                    cfg, params=p)[0]
-            pp = inplane_replace(p, p0=p0_mpa * 1e6)
+            pp = replace(p, {"suspension.unit.p0": p0_mpa * 1e6})
 
             def peak(uu, pp=pp):
                 o = simulate(model, pp, uu, cfg.dt, save_every=cfg.save_every,

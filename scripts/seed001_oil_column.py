@@ -32,6 +32,7 @@ from pathlib import Path
 
 import jax
 
+from trackjax import replace
 from trackjax.studies import seed001 as S
 
 N_DEV = S.use_all_cores()  # before any computation starts the backend
@@ -65,7 +66,8 @@ def sweep(cfg, progress=print):
     """{mode: {speed: {d: {metric: (mean, lo, hi)}, "opt": {metric: (d*, lo, hi, sig)}}}}."""
     out = {}
     for mode, kw in MODES.items():
-        base = S.inplane_preset(S.PRESET, **kw)
+        over = {f"suspension.unit.{k}": v for k, v in kw.items()}
+        base = S.inplane_preset(S.PRESET, overrides=over)
         pts = [S.nominal_point(f"iso:{cfg.full_class}", v, d_mm=d) for v in cfg.speeds_kmh
                for d in cfg.diameters_mm]
         t0 = time.time()
@@ -99,11 +101,14 @@ def stability(dt=1e-3):
     z = jnp.zeros((3, 6))
     rows = []
     for d in STAB_D:
-        p = S.inplane_preset(S.PRESET, tube_diameter=d * 1e-3)
+        p = S.inplane_preset(S.PRESET, overrides={"suspension.unit.tube_diameter": d * 1e-3})
         eig = stepsize.linear_eigenvalues(model, p, RoadInput(z, z))["static equilibrium"]
         osc = eig[eig.imag > 1e-6]
         fast = osc[np.argmax(np.abs(osc))]
-        free = S.inplane_replace(p, f_piston=0.0, f_rod=0.0)  # in motion: seals slipping
+        free = replace(p, {
+            "suspension.unit.f_piston": 0.0,
+            "suspension.unit.f_rod": 0.0,
+        })  # in motion: seals slipping
         eig_f = stepsize.linear_eigenvalues(model, free, RoadInput(z, z))["static equilibrium"]
         osc_f = eig_f[eig_f.imag > 1e-6]
         fast_f = osc_f[np.argmax(np.abs(osc_f))]
@@ -143,7 +148,9 @@ def cavitation(cfg):
     for d in (4.0, 6.0):
         row = {"d_mm": d}
         for mode in ("paper", "default"):
-            p = S.inplane_preset(S.PRESET, tube_diameter=d * 1e-3, **MODES[mode])
+            over = {f"suspension.unit.{k}": v for k, v in MODES[mode].items()}
+            p = S.inplane_preset(S.PRESET, overrides={"suspension.unit.tube_diameter": d * 1e-3,
+                                                     **over})
             z = S.road_profiles(f"iso:{cfg.full_class}", cfg, S.road_length(cfg, p))[:1]
             u = S.road_inputs(p, z, cfg, 47.0)
             u = type(u)(jnp.asarray(u.q[0]), jnp.asarray(u.qdot[0]))

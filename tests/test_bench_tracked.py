@@ -27,7 +27,8 @@ RTOL = 1e-12  # float64: same formulas and smoothing, so rounding-level agreemen
 @pytest.fixture(scope="module", params=sorted(MODES))
 def setup(request):
     jax.config.update("jax_enable_x64", True)
-    params = inplane_preset("han2017_vehicle", **MODES[request.param])
+    params = inplane_preset("han2017_vehicle", overrides={
+        f"suspension.unit.{k}": v for k, v in MODES[request.param].items()})
     model = InplaneModel()
     prep = jax.jit(model.prepare)(params)
     return request.param, model, prep, bt.tracked_constants(params, prep.static)

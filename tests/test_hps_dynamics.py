@@ -34,6 +34,8 @@ from trackjax.vehicles.inplane import InplaneModel, inplane_inputs, inplane_pres
 
 DATA = Path(__file__).resolve().parent / "data"
 
+PAPER_PATHS = {f"suspension.unit.{k}": v for k, v in PAPER_AS_WRITTEN.items()}
+
 
 class Drive(NamedTuple):
     s: jax.Array  # stroke [m]
@@ -384,7 +386,7 @@ def test_validation_names_field_and_range():
         with pytest.raises(ValueError, match=match):
             HPSUnit(**kw).validate()
     with pytest.raises(ValueError, match="unit.oil_bulk_modulus"):
-        inplane_preset("han2017_vehicle", oil_bulk_modulus=-1.0)
+        inplane_preset("han2017_vehicle", overrides={"suspension.unit.oil_bulk_modulus": -1.0})
 
 
 # ------------------------------------------------------------------- the in-plane vehicle
@@ -413,7 +415,7 @@ def _paper_reference_run(params):
 
 def test_paper_switch_reproduces_the_saved_pre_change_run():
     ref = np.load(DATA / "hps_paper_reference.npz")
-    sol = _paper_reference_run(inplane_preset("han2017_vehicle", **PAPER_AS_WRITTEN))
+    sol = _paper_reference_run(inplane_preset("han2017_vehicle", overrides=PAPER_PATHS))
     assert sol.ys.oil_dvol is None and sol.ys.gas_temp is None  # nothing computed for them
     assert np.ptp(ref["wheel_force_dyn"]) > 4e4 and np.max(ref["gap"]) > 1e-4  # not trivial
     for key in ref.files:
@@ -517,7 +519,7 @@ def test_vehicle_float32_finite_and_close(vehicle):
 def test_vehicle_rk4_limit_well_above_the_default_step():
     """Linearised modes at rest (d = 4 mm, the fastest tube flow) and of a unit in turbulent
     flow at dp = 50 MPa: the 1 ms step (seed001 Config.dt, optimize/studies) is far inside."""
-    p = inplane_preset("han2017_vehicle", tube_diameter=4e-3)
+    p = inplane_preset("han2017_vehicle", overrides={"suspension.unit.tube_diameter": 4e-3})
     z = jnp.zeros((3, 6))
     rep = stepsize.step_report(MODEL, p, RoadInput(z, z))
     assert rep["dt_stable"] > 4e-3

@@ -15,6 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.special import spence
 
+from trackjax import replace
 from trackjax.hydraulics.strut import PAPER_AS_WRITTEN
 from trackjax.metrics import rms
 from trackjax.road import RoadInput, profile_spectral, wheel_inputs
@@ -28,7 +29,6 @@ from trackjax.vehicles.inplane import (
     LinearSpringDamper,
     inplane_inputs,
     inplane_preset,
-    inplane_replace,
 )
 
 MODEL = InplaneModel()
@@ -37,6 +37,8 @@ N_STEPS = 800
 T_GRID = 0.5 * DT * np.arange(2 * N_STEPS + 1)
 _run_and_prepare = jax.jit(lambda p, u: (simulate(MODEL, p, u, DT, keep_states=True),
                                           MODEL.prepare(p)))
+
+PAPER_PATHS = {f"suspension.unit.{k}": v for k, v in PAPER_AS_WRITTEN.items()}
 
 
 def _run(p, u):
@@ -93,7 +95,7 @@ def hps():
     """The seed-001 vehicle with the paper's stateless unit (these checks are written for
     it: polytropic hand calculation, 18-value state); tests/test_hps_dynamics.py checks the
     default units (oil column, cavitation floor, thermal gas)."""
-    return strong(inplane_preset("han2017_vehicle", **PAPER_AS_WRITTEN))
+    return strong(inplane_preset("han2017_vehicle", overrides=PAPER_PATHS))
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +254,10 @@ def test_hps_vehicle_static_equilibrium(hps):
 # ------------------------------------------------------------------- energy
 def _lossless(hps):
     p = dataclasses.replace(hps, suspension=LinearSpringDamper(f64(9.0e4), f64(0.0)))
-    return inplane_replace(p, pad_damping=f64(0.0), tensioner_damping=f64(0.0)).validate()
+    return replace(p, {
+        "contact.pad_damping": f64(0.0),
+        "track.tensioner_damping": f64(0.0),
+    }).validate()
 
 
 def _energy(p, y, l_st):
@@ -296,7 +301,10 @@ def test_symmetric_vehicle_uniform_input_has_no_pitch(hps, halfcar):
     sol = _run(halfcar, _inputs(q, qd))
     assert float(jnp.max(jnp.abs(sol.out["pitch"]))) < 1e-13
     assert float(jnp.std(sol.out["z"])) > 1e-3
-    sym = inplane_replace(hps, rear_span_dx=f64(0.75), rear_span_dy=f64(0.35)).validate()
+    sym = replace(hps, {
+        "track.rear_span_dx": f64(0.75),
+        "track.rear_span_dy": f64(0.35),
+    }).validate()
     q, qd = smooth_q(T_GRID, np.zeros(6))
     sol = _run(sym, _inputs(q, qd))
     assert float(jnp.max(jnp.abs(sol.out["pitch"]))) < 1e-11
@@ -370,8 +378,11 @@ def test_grad_of_safety_metrics_matches_finite_differences(hps):
     theta0 = np.array([6.8e6, 6.0e-3, 6.2e6])
 
     def with_theta(th):
-        return inplane_replace(hps, p0=f64(th[0]), tube_diameter=f64(th[1]),
-                               tension_pressure=f64(th[2]))
+        return replace(hps, {
+            "suspension.unit.p0": f64(th[0]),
+            "suspension.unit.tube_diameter": f64(th[1]),
+            "track.tension_pressure": f64(th[2]),
+        })
 
     def metrics(th):
         return _safety(simulate(MODEL, with_theta(th), u, DT, outputs=SAFETY_OUTPUTS).out)
@@ -411,20 +422,22 @@ def test_vmap_over_road_seeds_equals_loop(halfcar):
 @pytest.mark.parametrize(
     ("overrides", "match"),
     [
-        ({"stations": [1.0, 1.5, -1.0, -1.5, -2.0, -2.5]}, "stations out of order"),
-        ({"alpha_rebound": 0.6, "alpha_bump": -0.5}, "arm angles inverted"),
-        ({"stroke_max": -0.01}, "unit.stroke_max"),
-        ({"stroke_max": 0.25}, "unit.stroke_max"),
-        ({"p0": 0.0}, "unit.p0"),
-        ({"tension_pressure": -1.0}, "track.tension_pressure"),
-        ({"tensioner_area": 0.0}, "track.tensioner_area"),
-        ({"pad_stiffness": 0.0}, "contact.pad_stiffness"),
-        ({"no_such_field": 1.0}, "unknown in-plane field 'no_such_field'"),
+        ({"stations": jnp.asarray([1.0, 1.5, -1.0, -1.5, -2.0, -2.5])}, "stations out of order"),
+        ({"suspension.arm.alpha_rebound": 0.6, "suspension.arm.alpha_bump": -0.5},
+         "arm angles inverted"),
+        ({"suspension.unit.stroke_max": -0.01}, "unit.stroke_max"),
+        ({"suspension.unit.stroke_max": 0.25}, "unit.stroke_max"),
+        ({"suspension.unit.p0": 0.0}, "unit.p0"),
+        ({"track.tension_pressure": -1.0}, "track.tension_pressure"),
+        ({"track.tensioner_area": 0.0}, "track.tensioner_area"),
+        ({"contact.pad_stiffness": 0.0}, "contact.pad_stiffness"),
+        ({"no_such_field": 1.0}, "InplaneParams has no field 'no_such_field'; allowed: sprung"),
+        ({"suspension.unit.p0[0]": 1.0}, "the field is a scalar"),
     ],
 )
 def test_bad_inputs_are_rejected(overrides, match):
     with pytest.raises(ValueError, match=match):
-        inplane_preset("han2017_vehicle", **overrides)
+        inplane_preset("han2017_vehicle", overrides=overrides)
 
 
 def test_unknown_preset_and_track_switch():

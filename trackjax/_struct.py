@@ -179,10 +179,13 @@ def _set_index(container, idx, value, path):
     return arr.at[idx].set(value)
 
 
-def _get_index(container, idx):
+def _get_index(container, idx, path="?"):
     if isinstance(container, tuple | list):
         return container[idx]
-    return jnp.asarray(container)[idx]
+    arr = jnp.asarray(container)
+    if arr.ndim == 0:
+        raise ValueError(f"parameter path {path!r}: the field is a scalar; allowed: no index")
+    return arr[idx]
 
 
 def get_path(tree, path: str):
@@ -191,7 +194,7 @@ def get_path(tree, path: str):
     for name, idxs in _parse(path):
         obj = _get_attr(obj, name, path)
         for i in idxs:
-            obj = _get_index(obj, i)
+            obj = _get_index(obj, i, path)
     return obj
 
 
@@ -203,7 +206,7 @@ def _replace_one(obj, segs, value, path):
 
 def _replace_in(child, idxs, rest, value, path):
     if idxs:
-        inner = _get_index(child, idxs[0])
+        inner = _get_index(child, idxs[0], path)
         new_inner = _replace_in(inner, idxs[1:], rest, value, path)
         return _set_index(child, idxs[0], new_inner, path)
     if rest:

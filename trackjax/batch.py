@@ -33,7 +33,7 @@ import numpy as np
 from jax import lax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["AXIS", "seed_mesh", "shard_seeds", "many", "simulate_many"]
+__all__ = ["AXIS", "seed_mesh", "shard_seeds", "many", "simulate_many", "use_all_cores"]
 
 AXIS = "seeds"
 
@@ -136,3 +136,18 @@ def simulate_many(fn: Callable, params, inputs, *, sharding=None, batch_size: in
         return g(params, inputs)
     sharded, b = shard_seeds(inputs, mesh)
     return jax.tree_util.tree_map(lambda x: x[:b], g(params, sharded))
+
+
+def use_all_cores() -> int:
+    """One CPU device per core if JAX's backend is not started yet; the device count.
+
+    Call it before any JAX computation (the CLI and the reproduction commands do): once
+    the backend is initialised (tests, notebooks) its devices are kept.
+    """
+    import os
+
+    try:
+        jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
+    except RuntimeError:
+        pass  # backend already initialised: keep its devices
+    return len(jax.devices())

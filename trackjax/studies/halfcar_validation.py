@@ -49,6 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trackjax._paths import portable
+from trackjax._struct import replace
 from trackjax.identify import drop as D
 from trackjax.identify.data import load_half_car_drop
 from trackjax.identify.fit import fit_least_squares, nrmse
@@ -56,7 +57,7 @@ from trackjax.identify.params import ParamSpec
 from trackjax.road import RoadInput
 from trackjax.simulate import simulate
 from trackjax.studies.seed000 import rest_jacobian
-from trackjax.vehicles.inplane import InplaneModel, InplaneState, inplane_preset, inplane_replace
+from trackjax.vehicles.inplane import InplaneModel, InplaneState, inplane_preset
 
 MODEL = InplaneModel()
 DT = 1e-3  # [s]
@@ -88,7 +89,7 @@ def load_case(path) -> Case:
     data = D.drop_data(rec, dt_sim=DT)
     added = float(rec.meta.get("added_mass", 0) or 0) * ADDED_MASS_KG_PER_UNIT
     p = inplane_preset("halfcar_rig")
-    p = inplane_replace(p, sprung_mass=p.sprung_mass + added, damping=C_NOMINAL)
+    p = replace(p, {"sprung_mass": p.sprung_mass + added, "suspension.damping": C_NOMINAL})
     t = np.asarray(data.t)
     n_steps = int(math.ceil((t[-1] - data.t_release0 + 0.1) / DT))
     return Case(Path(path).stem, data, p, dict(rec.meta) | {"added_mass_kg": added}, n_steps)
@@ -126,7 +127,7 @@ def simulate_case(params, data, n_steps, t_release):
 
 @functools.partial(jax.jit, static_argnums=(3,))
 def _predict(theta, params, data, n_steps):
-    p = inplane_replace(params, damping=theta["c"])
+    p = replace(params, {"suspension.damping": theta["c"]})
     return simulate_case(p, data, n_steps, theta["t_release"]).ravel()
 
 
@@ -183,7 +184,7 @@ def validate_case(case: Case, progress=None, n_starts=2) -> dict:
     th = {k: jnp.asarray(v) for k, v in fit.theta.items()}
     fitted = np.asarray(_predict(th, case.params, d, case.n_steps)).reshape(4, n)
     t_a, t_b = fit.theta["t_release"] + 0.3, d.t_settle
-    p_fit = inplane_replace(case.params, damping=fit.theta["c"])
+    p_fit = replace(case.params, {"suspension.damping": fit.theta["c"]})
     res = {
         "name": case.name, "meta": case.meta, "n": n, "t_release0": d.t_release0,
         "t_settle": d.t_settle,

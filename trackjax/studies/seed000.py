@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from trackjax._struct import replace
 from trackjax.metrics import absorbed_power, wk_weighted_rms
 from trackjax.road import RoadInput, sinusoid_profile
 from trackjax.simulate import simulate
@@ -55,7 +56,6 @@ from trackjax.vehicles.inplane import (
     InplaneState,
     inplane_inputs,
     inplane_preset,
-    inplane_replace,
 )
 
 PRESET = "solomon2011_vehicle"
@@ -123,7 +123,7 @@ def _inputs(params, run, cfg: Config):
 
 
 def _one(base, theta, u, k0, dt, save_every):
-    p = inplane_replace(base, p0=theta[0], tube_diameter=theta[1])
+    p = replace(base, {"suspension.unit.p0": theta[0], "suspension.unit.tube_diameter": theta[1]})
     o = simulate(MODEL, p, u, dt, outputs=OUTPUTS, save_every=save_every).out
     h = dt * save_every
 
@@ -168,7 +168,7 @@ def rest_jacobian(params):
 
 def linear_modes(params) -> list[dict]:
     """Damped modes of the linearisation at rest, seal friction off: f [Hz], zeta, kind."""
-    p = inplane_replace(params, f_piston=0.0, f_rod=0.0)
+    p = replace(params, {"suspension.unit.f_piston": 0.0, "suspension.unit.f_rod": 0.0})
     nw = p.n_wheels
     lam, vec = np.linalg.eig(np.asarray(rest_jacobian(p)))
     half = 0.5 * float(np.ptp(np.asarray(p.stations)))
@@ -195,7 +195,10 @@ def run(config: Config | None = None, progress=print, all_cores=True) -> dict:
     rs = runs(cfg, base)
     flat = jnp.zeros((3, base.n_wheels), dtype=jnp.result_type(float))
     for p0, d in sorted({(r["p0_mpa"], r["d_mm"]) for r in rs}):  # the boundary dt check
-        check_step(MODEL, inplane_replace(base, p0=p0 * 1e6, tube_diameter=d * 1e-3),
+        check_step(MODEL, replace(base, {
+            "suspension.unit.p0": p0 * 1e6,
+            "suspension.unit.tube_diameter": d * 1e-3,
+        }),
                    RoadInput(flat, flat), cfg.dt)
     k0 = int(round(cfg.settle / (cfg.dt * cfg.save_every)))
     progress(f"seed000: {len(rs)} sinusoid runs of {cfg.duration:g} s, {n_dev} device(s)")

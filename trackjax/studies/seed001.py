@@ -10,7 +10,8 @@ step), outputs every ``save_every`` steps, the first ``settle`` seconds discarde
 Sweeps (around Table 3's nominal d = 6 mm, p0 = 6.8 MPa, p_T = 6.2 MPa):
 Figs. 8-10: tube diameter d at 20/30/40/47 km/h; Figs. 11-13: charge pressure p0 at
 several speeds; Fig. 14: tensioner pressure p_T. All three parameters are traced leaves
-(inplane_replace), so every point of every sweep is the same compiled program: one
+(set with trackjax.replace by explicit path), so every point of every sweep is the same
+compiled program: one
 ``jit(vmap)`` over a flat batch of (point, seed) instances, each with its own parameters
 and road input, split over the CPU devices (one per core) when more than one is present.
 
@@ -63,13 +64,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trackjax._struct import replace
 from trackjax.metrics import absorbed_power, wk_weighted_rms
 from trackjax.montecarlo import summarize
 from trackjax.road import ISO8608_GQ0, RoadInput, load_profile, profile_spectral
 from trackjax.simulate import simulate
 from trackjax.stepsize import check_step
 from trackjax.vehicles import kinematics as kin
-from trackjax.vehicles.inplane import InplaneModel, inplane_inputs, inplane_preset, inplane_replace
+from trackjax.vehicles.inplane import InplaneModel, inplane_inputs, inplane_preset
 
 ENGAGE_LENGTH_M = 0.05  # track-sprocket effective engagement length [m] (our choice, docstring)
 LIFT_GAP_M = 1e-3  # gap counted as "wheel lifted off" [m]
@@ -243,7 +245,11 @@ def road_inputs(params, profiles, cfg: Config, speed_kmh: float):
 # ----------------------------------------------------------------------------- kernel
 def _one(base, theta, u, k0, dt, save_every):
     """Metrics of one run (theta = (d [m], p0 [Pa], p_T [Pa])) and its saved series."""
-    p = inplane_replace(base, tube_diameter=theta[0], p0=theta[1], tension_pressure=theta[2])
+    p = replace(base, {
+        "suspension.unit.tube_diameter": theta[0],
+        "suspension.unit.p0": theta[1],
+        "track.tension_pressure": theta[2],
+    })
     load = MODEL.prepare(p).static.wheel_load
     o = simulate(MODEL, p, u, dt, outputs=OUTPUTS, save_every=save_every).out
     h = dt * save_every
@@ -273,7 +279,11 @@ def check_designs(base, points, dt):
     """The boundary dt check (trackjax.stepsize.check_step) for every distinct design."""
     flat = jnp.zeros((3, base.n_wheels), dtype=jnp.result_type(float))
     for d, p0, pt in sorted({(pt.d_mm, pt.p0_mpa, pt.pt_mpa) for pt in points}):
-        p = inplane_replace(base, tube_diameter=d * 1e-3, p0=p0 * 1e6, tension_pressure=pt * 1e6)
+        p = replace(base, {
+            "suspension.unit.tube_diameter": d * 1e-3,
+            "suspension.unit.p0": p0 * 1e6,
+            "track.tension_pressure": pt * 1e6,
+        })
         check_step(MODEL, p, RoadInput(q=flat, qdot=flat), dt)
 
 
@@ -456,7 +466,7 @@ def static_vs_p0(base, p0_mpa) -> list[dict]:
     isothermal at the wall temperature, so the rate is the quasi-static one."""
     @jax.jit
     def one(p0):
-        p = inplane_replace(base, p0=p0)
+        p = replace(base, {"suspension.unit.p0": p0})
         st = MODEL.prepare(p).static
         sus = p.suspension
         return (st.stroke, sus.unit.rest_signals(st.stroke)["gas_pressure"],

@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from trackjax._struct import params_dataclass, static_field
+from trackjax._struct import params_dataclass, replace, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.strut import HPSState, HPSUnit
 from trackjax.protocols import Model
@@ -79,7 +79,6 @@ __all__ = [
     "InplaneModel",
     "inplane_inputs",
     "inplane_preset",
-    "inplane_replace",
     "INPLANE_PRESETS",
 ]
 
@@ -550,64 +549,17 @@ def inplane_inputs(params, z, dx, speed, dt, n_steps, x_start=None):
 
 
 # ----------------------------------------------------------------------- presets
-_VEHICLE = ("sprung_mass", "pitch_inertia", "unsprung_mass", "stations", "driver_station",
-            "gravity")
-_FIELDS = {
-    "vehicle": _VEHICLE,
-    "unit": tuple(f.name for f in dataclasses.fields(HPSUnit)),
-    "arm": tuple(f.name for f in dataclasses.fields(kin.TrailingArmParams)),
-    "linear": ("stiffness", "damping"),
-    "contact": tuple(f.name for f in dataclasses.fields(trk.ContactParams)),
-    "track": tuple(f.name for f in dataclasses.fields(trk.TrackParams)),
-}
-
-
-def inplane_replace(params, **values):
-    """Copy of ``params`` with fields replaced by their (unique) names, at any depth.
-
-    Names: vehicle fields, HPSUnit / TrailingArmParams fields (HPS suspension),
-    ``stiffness``/``damping`` (linear), ContactParams and TrackParams fields. Works on
-    traced values (no validation: call ``.validate()`` on concrete results).
-    """
-    groups = {k: {} for k in _FIELDS}
-    for key, val in values.items():
-        hits = [g for g, names in _FIELDS.items() if key in names]
-        if not hits:
-            allowed = sorted(set().union(*_FIELDS.values()))
-            raise ValueError(f"unknown in-plane field {key!r}; allowed: {', '.join(allowed)}")
-        groups[hits[0]][key] = val
-    rep = dataclasses.replace
-    sus = params.suspension
-    if isinstance(sus, HPSSuspension):
-        if groups["linear"]:
-            raise ValueError(f"fields {sorted(groups['linear'])} need a linear suspension")
-        sus = rep(sus, unit=rep(sus.unit, **groups["unit"]), arm=rep(sus.arm, **groups["arm"]))
-    else:
-        if groups["unit"] or groups["arm"]:
-            raise ValueError(
-                f"fields {sorted(groups['unit']) + sorted(groups['arm'])} need an HPS suspension")
-        sus = rep(sus, **groups["linear"])
-    tr = params.track
-    if groups["track"]:
-        if tr is None:
-            raise ValueError(f"fields {sorted(groups['track'])} need the track (it is off)")
-        tr = rep(tr, **groups["track"])
-    veh = groups["vehicle"]
-    if "stations" in veh:
-        veh["stations"] = jnp.asarray(veh["stations"], dtype=jnp.result_type(float))
-    return rep(params, suspension=sus, contact=rep(params.contact, **groups["contact"]),
-               track=tr, **veh)
-
-
 def _without_notes(table):
     return {k: v for k, v in table.items() if k not in ("source", "notes", "kind")}
 
 
-def inplane_preset(name: str, track: bool | None = None, **overrides) -> InplaneParams:
+def inplane_preset(name: str, track: bool | None = None,
+                   overrides: dict | None = None) -> InplaneParams:
     """Validated InplaneParams of a preset (``INPLANE_PRESETS``).
 
     track: None keeps the preset's choice; False switches the track off; True requires
-    the preset to have one. ``overrides``: field values by name (see inplane_replace).
+    the preset to have one. ``overrides``: {parameter path: value} applied with
+    trackjax.replace, e.g. ``{"suspension.unit.tube_diameter": 4e-3}``.
     """
     from trackjax.presets import load_preset
 
@@ -633,4 +585,4 @@ def inplane_preset(name: str, track: bool | None = None, **overrides) -> Inplane
         raise ValueError(f"preset {name!r} has no [track] table; allowed: track=None or False")
     tr = None if (tr_tab is None or track is False) else trk.TrackParams(**_without_notes(tr_tab))
     params = InplaneParams(suspension=sus, contact=contact, track=tr, sides=sides, **veh)
-    return inplane_replace(params, **overrides).validate()
+    return replace(params, overrides or {})
