@@ -1,4 +1,4 @@
-"""Hand-written baselines for the quarter-car benchmark (issue 7), outside trackjax.
+"""Hand-written baselines for the quarter-car benchmark, outside trackjax.
 
 The workload: the seed-003 quarter car (eqs. 15-16) with the Model-1 strut (eq. 12, as
 implemented in ``trackjax.hydraulics.strut.Seed003Strut``) and trackjax's two additions

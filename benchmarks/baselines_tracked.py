@@ -1,4 +1,4 @@
-"""Hand-written baselines for the in-plane tracked-vehicle benchmark (issue 7), outside trackjax.
+"""Hand-written baselines for the in-plane tracked-vehicle benchmark, outside trackjax.
 
 The workload: ``inplane_preset("han2017_vehicle")`` (6 road-wheel stations, two sides
 lumped, seed-001 HPS unit on the trailing arm, track pad contact, track tension with the
@@ -73,6 +73,10 @@ __all__ = [
     "metric_numpy_rk4",
     "metric_numba_rk4",
     "numba_rhs",
+    "numba_kernels",
+    "pack_state",
+    "unpack_state",
+    "time_major",
     "N_STATE",
     "static_state",
     "state_scale",
@@ -128,17 +132,17 @@ def tracked_constants(params, static=None) -> TrackedConstants:
     The unit mode (``flags``) follows the unit's oil_column, cavitation and gas_model;
     gas_model "thermal_real" (BWR real gas) is not ported to the baselines (ValueError).
     """
-    from trackjax.vehicles.inplane import HPSSuspension, InplaneModel
+    import trackjax as tj
 
     sus, tr = params.suspension, params.track
-    if not isinstance(sus, HPSSuspension) or tr is None:
+    if not isinstance(sus, tj.HPSSuspension) or tr is None:
         raise ValueError("the hand-written tracked baselines need an HPS suspension and a track")
     u, arm = sus.unit, sus.arm
     if u.gas_model not in ("polytropic", "thermal"):
         raise ValueError(f"unit.gas_model = {u.gas_model!r} is not ported to the hand-written "
                          "baselines; allowed: 'polytropic' or 'thermal'")
     if static is None:
-        static = InplaneModel().prepare(params).static
+        static = tj.InplaneModel().prepare(params).static
     f = float
     x = np.asarray(params.stations, dtype=float)
     k = 0 if tr.sprocket_front else x.size - 1
@@ -369,14 +373,15 @@ def metric_from_sums(c: TrackedConstants, sum_d, sum_f, sum_w, count):
             + np.sqrt(sum_w / count) / W_REF)
 
 
-def _unpack(y, nw=6):
+def unpack_state(y, nw=6):
     """(S, ...) -> the state tuple (wheel parts and unit states (nw, ...))."""
     hyd = tuple(y[6 + nw * j:6 + nw * (j + 1)] for j in range(2, (y.shape[0] - 6) // nw))
     return (y[0], y[1], y[2], y[3], y[4:4 + nw], y[4 + nw:4 + 2 * nw], y[4 + 2 * nw],
             y[5 + 2 * nw], *hyd)
 
 
-def _pack(t):
+def pack_state(t):
+    """The state tuple of :func:`unpack_state` -> the flat state (S, ...)."""
     z, vz, th, vth, w, vw, su, sv, *hyd = t
     return np.concatenate([np.stack([z, vz, th, vth]), w, vw, np.stack([su, sv]), *hyd])
 
@@ -407,14 +412,14 @@ def metric_solve_ivp(q, qdot, y0, dt, save_every, k0, c: TrackedConstants, metho
         def rhs(t, y, qi=qi, qdi=qdi):
             qt = np.array([np.interp(t, t_half, qi[:, j]) for j in range(nw)])
             qdt = np.array([np.interp(t, t_half, qdi[:, j]) for j in range(nw)])
-            return _pack(vector_field_np(c, _unpack(y), qt, qdt))
+            return pack_state(vector_field_np(c, unpack_state(y), qt, qdt))
 
         sol = solve_ivp(rhs, (0.0, n * dt), np.asarray(y0[i], float), method=method,
                         rtol=rtol, atol=atol, t_eval=t_eval)
         if sol.status != 0:
             raise RuntimeError(f"solve_ivp failed on seed {i}: {sol.message}")
         ys = sol.y  # (n_state, S)
-        gap, fdyn, jump = outputs_np(c, _unpack(ys), qi[2 * ks].T, qdi[2 * ks].T)
+        gap, fdyn, jump = outputs_np(c, unpack_state(ys), qi[2 * ks].T, qdi[2 * ks].T)
         out[i] = metric_from_sums(c, np.sum(gap**2, axis=1)[:, None],
                                   np.sum(fdyn**2, axis=1)[:, None], np.sum(jump**2)[None],
                                   ks.size)[0]
@@ -439,7 +444,7 @@ def metric_numpy_rk4(qt, qdt, y0, dt, save_every, k0, c: TrackedConstants):
     qt, qdt: road inputs time-major (2N+1, 6, B) (:func:`time_major`); y0 (S, B).
     """
     n = (qt.shape[0] - 1) // 2
-    y = _unpack(np.array(y0, dtype=float))
+    y = unpack_state(np.array(y0, dtype=float))
     h, h2, h6 = dt, 0.5 * dt, dt / 6.0
     b = qt.shape[2]
     sum_d, sum_f, sum_w = np.zeros((6, b)), np.zeros((6, b)), np.zeros(b)
@@ -468,7 +473,7 @@ def metric_numpy_rk4(qt, qdt, y0, dt, save_every, k0, c: TrackedConstants):
                   for yi, a, bb, cc, d in zip(y, k1, k2, k3, k4, strict=True))
         if (k + 1) % save_every == 0 and k + 1 >= k0:
             sample(y, j + 2)
-    return metric_from_sums(c, sum_d, sum_f, sum_w, count), _pack(y)
+    return metric_from_sums(c, sum_d, sum_f, sum_w, count), pack_state(y)
 
 
 # ----------------------------------------------------------------------------- numba RK4
@@ -476,7 +481,7 @@ def metric_numpy_rk4(qt, qdt, y0, dt, save_every, k0, c: TrackedConstants):
 _NUMBA = {}
 
 
-def _numba_kernels(flags=(False, False, False)):
+def numba_kernels(flags=(False, False, False)):
     """Compile (lazily, once per process and unit mode) the numba right-hand side and RK4
     kernel. flags: ``TrackedConstants.flags`` (oil_column, cavitation, thermal gas), frozen
     into the kernel as compile-time constants (the branches of the other modes vanish)."""
@@ -709,7 +714,7 @@ def _numba_kernels(flags=(False, False, False)):
 
 def numba_rhs(c: TrackedConstants, y, q, qd):
     """The numba right-hand side for one state (n_state,) (for the vector-field test)."""
-    rhs = _numba_kernels(c.flags)[0]
+    rhs = numba_kernels(c.flags)[0]
     nw = c.x.size
     dy = np.empty(c.n_state)
     scratch = [np.empty(nw) for _ in range(5)]
@@ -720,7 +725,7 @@ def numba_rhs(c: TrackedConstants, y, q, qd):
 
 def metric_numba_rk4(q, qdot, y0, dt, save_every, k0, c: TrackedConstants):
     """numba parallel RK4: prange over seeds (seed-major inputs (B, 2N+1, 6), y0 (B, S))."""
-    kernel = _numba_kernels(c.flags)[1]
+    kernel = numba_kernels(c.flags)[1]
     q = np.ascontiguousarray(q, dtype=np.float64)
     qdot = np.ascontiguousarray(qdot, dtype=np.float64)
     y0 = np.ascontiguousarray(y0, dtype=np.float64)

@@ -1,4 +1,4 @@
-"""Reverse-mode memory of a Monte Carlo objective vs run length (issue 7, item 2 and 3).
+"""Reverse-mode memory of a Monte Carlo objective vs run length.
 
 Quarter car (preset ``seed003_truck``, Model-1 strut), B road seeds, ISO 8608 class C at
 40 km/h (seed 003 eq. 17), RK4 at 1 kHz; objective = mean over seeds of the variance of
@@ -44,19 +44,18 @@ def build(n_seeds, n_steps, dt=1e-3, speed=40 / 3.6):
     import jax
     import jax.numpy as jnp
 
-    from trackjax.road import filtered_noise_stream, filtered_noise_stream_profile, wheel_inputs
-    from trackjax.simulate import best_chunk, simulate
-    from trackjax.vehicles.quarter_car import QuarterCar, quarter_car_preset
+    import trackjax as tj
 
-    model, base = QuarterCar(), quarter_car_preset(strut="model1")
+    model, base = tj.QuarterCar(), tj.quarter_car_preset(strut="model1")
     l_c = float(base.tire_contact_length)  # fixed-spacing road (ROAD_DX) + contact filter
     keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
     k0 = n_steps // 10
     theta = jnp.array([base.strut.p0, base.strut.a13, base.strut.v0, base.strut.a12])
 
     def grid_of(key):
-        z, dx = filtered_noise_stream_profile(key, "C", speed, dt, n_steps, contact_length=l_c)
-        return wheel_inputs(z, dx, speed, dt, n_steps, x_start=dx)
+        z, dx = tj.filtered_noise_stream_profile(key, "C", speed, dt, n_steps,
+                                                 contact_length=l_c)
+        return tj.wheel_inputs(z, dx, speed, dt, n_steps, x_start=dx)
 
     grids = jax.jit(jax.vmap(grid_of))(keys)
 
@@ -68,14 +67,14 @@ def build(n_seeds, n_steps, dt=1e-3, speed=40 / 3.6):
         feed, reduce = config.split("/")
 
         def f(th, key, grid):
-            u = (filtered_noise_stream(key, "C", speed, dt, n_steps, contact_length=l_c)
+            u = (tj.filtered_noise_stream(key, "C", speed, dt, n_steps, contact_length=l_c)
                  if feed == "stream" else grid)
             if reduce == "running":
-                s = simulate(model, params(th), u, dt, outputs=(), running=("tire_force",),
-                             running_from=k0, checkpoint_chunk=chunk)
+                s = tj.simulate(model, params(th), u, dt, outputs=(), running=("tire_force",),
+                                running_from=k0, checkpoint_chunk=chunk)
                 return s.stats["tire_force"]["var"]
-            s = simulate(model, params(th), u, dt, outputs=("tire_force",),
-                         checkpoint_chunk=chunk)
+            s = tj.simulate(model, params(th), u, dt, outputs=("tire_force",),
+                            checkpoint_chunk=chunk)
             return jnp.var(s.out["tire_force"][k0:])
 
         return f
@@ -84,7 +83,7 @@ def build(n_seeds, n_steps, dt=1e-3, speed=40 / 3.6):
         f = per_seed(config, chunk)
         return lambda th, k, g: jnp.mean(jax.vmap(lambda ki, gi: f(th, ki, gi))(k, g))
 
-    return objective, theta, keys, grids, best_chunk(n_steps)
+    return objective, theta, keys, grids, tj.best_chunk(n_steps)
 
 
 def temp_mb(fn, *args):
@@ -182,6 +181,8 @@ def main(argv=None):
         ap.error("--seeds must be >= 1 and --steps a list of integers >= 10")
     import jax
 
+    import trackjax as tj
+
     jax.config.update("jax_enable_x64", True)
     t0 = time.time()
     rows = measure(a.seeds, steps, None if a.no_time else a.timed_steps)
@@ -190,7 +191,7 @@ def main(argv=None):
     meta = {"seeds": a.seeds, "machine": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(), "jax": jax.__version__, "wall_s": time.time() - t0,
             "load_avg": os.getloadavg(), "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    (out / "gradient_memory.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    tj.write_json(out / "gradient_memory.json", {"meta": meta, "rows": rows}, indent=1)
     (out / "gradient_memory.md").write_text(table(rows, a.seeds))
     figure(rows, out / "gradient_memory.png")
     print(table(rows, a.seeds))

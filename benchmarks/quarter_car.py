@@ -8,14 +8,13 @@ Reports compile time and run time (median of ``repeats`` after warm-up, with
 (b) its reverse-mode gradient w.r.t. (p0, a13) of the Model-1 strut, with two-level
     checkpointing (chunks of ~sqrt(N) steps).
 Throughput is in seed-steps per second. The full side-by-side comparison against scipy,
-numpy and numba is issue 7's harness.
+numpy and numba is benchmarks/harness.py.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import platform
 import statistics
 import time
@@ -25,8 +24,7 @@ import jax.numpy as jnp
 
 jax.config.update("jax_enable_x64", True)
 
-from trackjax import quarter_car_preset, quarter_car_road_metrics  # noqa: E402
-from trackjax.simulate import best_chunk  # noqa: E402
+import trackjax as tj  # noqa: E402
 
 
 def timed(fn, *args, repeats=3):
@@ -50,8 +48,8 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     n = int(round(a.duration / a.dt))
-    chunk = best_chunk(n)
-    base = quarter_car_preset(strut="model1")
+    chunk = tj.best_chunk(n)
+    base = tj.quarter_car_preset(strut="model1")
     l_c = float(base.tire_contact_length)  # static: the road's contact filter window
     keys = jax.random.split(jax.random.PRNGKey(0), a.seeds)
     rows = []
@@ -62,9 +60,9 @@ def main(argv=None):
                                        dataclasses.replace(base, strut=st))
 
             def one(k):
-                return quarter_car_road_metrics(p, k, "C", 40 / 3.6, duration=a.duration,
-                                                dt=a.dt, settle=1.0, checkpoint_chunk=ckpt,
-                                                contact_length=l_c, dtype=dtype)["dlc"]
+                return tj.quarter_car_road_metrics(p, k, "C", 40 / 3.6, duration=a.duration,
+                                                   dt=a.dt, settle=1.0, checkpoint_chunk=ckpt,
+                                                   contact_length=l_c, dtype=dtype)["dlc"]
 
             return jnp.mean(jax.vmap(one)(keys))
 
@@ -83,8 +81,7 @@ def main(argv=None):
             "python": platform.python_version(),
             "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "rows": rows}
     if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(info, fh, indent=1)
+        tj.write_json(a.json, info, indent=1)
     return info
 
 

@@ -1,9 +1,9 @@
-"""Checks, ratios, tables, targets and figures for a harness run (benchmarks/harness.py)."""
+"""Checks, ratios, tables, targets and figures of a harness run (benchmarks/harness.py):
+markdown, PNG and the results JSON (``trackjax.write_json``: atomic)."""
 
 from __future__ import annotations
 
 import datetime
-import json
 import math
 import os
 import platform
@@ -345,7 +345,7 @@ def _ivp_target(record, rows):
 
 
 def _targets_tracked(record, rows):
-    """Issue 7 targets for the tracked vehicle (same run, ratios at the same B)."""
+    """Targets for the tracked vehicle (same run, ratios at the same B)."""
     out = []
     b = 1024
     t_n, t_m = _time_of(rows, "numba", b), _time_of(rows, "trackjax-f64", b)
@@ -412,7 +412,7 @@ def _layout_table(record):
     head = ("| state layout | B | carry leaves | forward compile s | forward run s | "
             "grad compile s | grad run s | grad / forward | max dev. |\n"
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n")
-    leaves = {"wheel arrays": 8, "scalar leaves": 18, "one vector": 1}
+    leaves = record.get("carry_leaves", {})  # counted from the model by the runner
     by = {}
     for r in record["layout_rows"]:
         by.setdefault((r["B"], r["layout"]), {})[r["kind"]] = r
@@ -544,14 +544,17 @@ def check_and_report(record, out_dir, update_readme=False):
     targets = _targets(record, rows)
     record["targets"] = [{"target": t, "measured": v, "met": m} for t, v, m in targets]
     record["all_checks_ok"] = ok
+    import trackjax as tj
+
     md = _markdown(record, rows, targets)
     name = record["workload"]
     (out_dir / f"{name}_results.md").write_text(md)
     figs = _figures(record, rows, out_dir)
     shutil.rmtree(record.pop("inputs_dir"), ignore_errors=True)
+    record.pop("carry_leaves", None)  # in the layout table; not part of the results JSON
     for r in [*record["rows"], *record["grad_rows"], *record["curve"], record.get("ivp") or {}]:
         r.pop("out_file", None)
-    (out_dir / f"{name}_results.json").write_text(json.dumps(record, indent=1, default=str))
+    tj.write_json(out_dir / f"{name}_results.json", record, indent=1)
     if update_readme:
         _update_readme(name, md)
     print(md)
@@ -567,3 +570,62 @@ def _update_readme(name, md):
         text += f"\n{begin}\n{end}\n"
     pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
     README.write_text(pattern.sub(lambda _: f"{begin}\n{md}{end}", text))
+
+
+def tracked_unit_comparison(records, out_dir):
+    """Per seed-step cost of every row, paper unit ("before") vs default unit ("after"),
+    from one harness run; writes OUT_DIR/tracked_unit_comparison.{md,json}."""
+    import trackjax as tj
+
+    rows = []
+    for unit, rec in records.items():
+        n = rec["n_steps"]
+        for r in rec["rows"]:
+            if "run_s" in r:
+                rows.append({"unit": unit, "method": r["method"], "B": r["B"],
+                             "us_per_seed_step": 1e6 * r["run_s"] / (r["B"] * n),
+                             "cpu_us_per_seed_step": 1e6 * r["cpu_s"] / (r["B"] * n),
+                             "dev": r.get("dev"), "ok": r.get("ok")})
+
+    def get(unit, method, b, key="us_per_seed_step"):
+        return next((r[key] for r in rows if (r["unit"], r["method"], r["B"]) == (unit, method,
+                                                                                     b)), None)
+
+    def f(x, fmt="{:.3g}"):
+        return "—" if x is None else fmt.format(x)
+
+    lines = ["| method | B | paper unit µs/seed-step (before) | default unit µs/seed-step "
+             "(after) | after / before | paper cpu µs | default cpu µs |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    keys = sorted({(r["B"], r["method"]) for r in rows})
+    for b, m in keys:
+        t0, t1 = get("paper", m, b), get("default", m, b)
+        lines.append(f"| {m} | {b} | {f(t0)} | {f(t1)} | "
+                     f"{f(t1 / t0 if t0 and t1 else None, '{:.2f}×')} | "
+                     f"{f(get('paper', m, b, 'cpu_us_per_seed_step'))} | "
+                     f"{f(get('default', m, b, 'cpu_us_per_seed_step'))} |")
+    lines += ["", "| B | unit | trackjax-f64 / numba, wall time (> 1: trackjax slower) | "
+              "trackjax-f64 / numba, cpu time |", "|---:|---|---:|---:|"]
+    ratios = {}
+    for b in sorted({r["B"] for r in rows}):
+        for unit in records:
+            pair = []
+            for key in ("us_per_seed_step", "cpu_us_per_seed_step"):
+                tj_t, nb = get(unit, "trackjax-f64", b, key), get(unit, "numba", b, key)
+                pair.append(tj_t / nb if tj_t and nb else None)
+            ratios[f"{unit}, B={b}"] = {"wall": pair[0], "cpu": pair[1]}
+            lines.append(f"| {b} | {unit} | {f(pair[0], '{:.2f}×')} | {f(pair[1], '{:.2f}×')} |")
+    rec = records["default"]
+    md = ("### Tracked vehicle: paper unit (before) vs default unit (after), one run\n\n"
+          f"- command: `{rec['command']}`\n- {rec['n_steps']} steps; µs per seed-step = "
+          "run s (median wall time) / (B × steps) × 1e6 (cpu: CPU time of all threads)\n"
+          "- load average (1 min) at the start / end: "
+          f"{(records['paper']['machine'].get('loadavg_start') or [math.nan])[0]:.3g} / "
+          f"{(rec['machine'].get('loadavg_end') or [math.nan])[0]:.3g} on "
+          f"{rec['machine'].get('cores', '?')} cores\n\n" + "\n".join(lines) + "\n")
+    out_dir = Path(out_dir)
+    (out_dir / "tracked_unit_comparison.md").write_text(md)
+    tj.write_json(out_dir / "tracked_unit_comparison.json",
+                  {"command": rec["command"], "n_steps": rec["n_steps"], "rows": rows,
+                   "trackjax_over_numba": ratios}, indent=1)
+    print(md)

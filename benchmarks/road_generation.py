@@ -1,4 +1,4 @@
-"""Cost of road generation next to the simulation it feeds (issue 7, trackjax/road.py).
+"""Cost of road generation next to the simulation it feeds (trackjax/road.py).
 
     python benchmarks/road_generation.py [--seeds 1024] [--duration 10] [--road-file FILE]
 
@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import statistics
 import time
+import types
 
 
 def _timed(fn, arg, repeats):
@@ -47,19 +49,22 @@ def main(argv=None):
     import jax.numpy as jnp
 
     jax.config.update("jax_enable_x64", True)
-    from trackjax import QuarterCar, quarter_car_preset, simulate
+    import trackjax as tj
 
     if a.road_file:
         spec = importlib.util.spec_from_file_location("road_under_test", a.road_file)
         road = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(road)
-    else:
-        from trackjax import road
+        road_file = a.road_file
+    else:  # trackjax's own road functions
+        road = types.SimpleNamespace(profile_filtered_noise=tj.profile_filtered_noise,
+                                     wheel_inputs=tj.wheel_inputs)
+        road_file = inspect.getsourcefile(tj.profile_filtered_noise)
     speed, dt = 40 / 3.6, 1e-3
     n = int(round(a.duration / dt))
     dx = 0.5 * speed * dt
     length = speed * a.duration + dx
-    params = quarter_car_preset(strut="model1")
+    params = tj.quarter_car_preset(strut="model1")
     keys = jax.random.split(jax.random.PRNGKey(0), a.seeds)
 
     def profile(k):
@@ -69,7 +74,8 @@ def main(argv=None):
         return road.wheel_inputs(profile(k), dx, speed, dt, n)
 
     def sim(r):
-        return simulate(QuarterCar(), params, r, dt, outputs=("tire_force",)).out["tire_force"]
+        return tj.simulate(tj.QuarterCar(), params, r, dt,
+                           outputs=("tire_force",)).out["tire_force"]
 
     def fused(k):
         return jnp.sqrt(jnp.mean(sim(inputs(k)) ** 2))
@@ -79,7 +85,7 @@ def main(argv=None):
             ("road inputs (profiles + wheel_inputs)", jax.jit(jax.vmap(inputs)), keys),
             ("simulate on precomputed inputs", jax.jit(jax.vmap(sim)), pre),
             ("road + simulate fused", jax.jit(jax.vmap(fused)), keys)]
-    print(f"road.py: {a.road_file or road.__file__}; B = {a.seeds}, N = {n}")
+    print(f"road.py: {road_file}; B = {a.seeds}, N = {n}")
     print("| stage | run s (wall) | cpu s |\n|---|---:|---:|")
     for name, fn, arg in rows:
         w, c = _timed(fn, arg, a.repeats)

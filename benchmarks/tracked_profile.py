@@ -1,10 +1,10 @@
-"""Where the tracked vehicle's time goes (issue 7 profile; README "Reading the tracked-vehicle").
+"""Where the tracked vehicle's time goes (README "Reading the tracked-vehicle" section).
 
     python benchmarks/tracked_profile.py                       # all parts, B = 1024, N = 400
     python benchmarks/tracked_profile.py --parts vf,loop --seeds 64 --steps 100
     python benchmarks/tracked_profile.py --unit paper          # the paper's stateless unit
 
-``--unit``: the HPS unit (harness.TRACKED_UNITS): "default" = trackjax's default unit (oil
+``--unit``: the HPS unit (workloads.tracked.TRACKED_UNITS): "default" = trackjax's default unit (oil
 column, cavitation floor, thermal gas; 36 states), "paper" = PAPER_AS_WRITTEN (18 states).
 
 Parts (CPU time, ``time.process_time``: all threads of this process):
@@ -49,29 +49,27 @@ def _cpu(fn, repeats=3):
 
 
 def _setup(b, n, unit):
-    import harness
     import jax
     import jax.numpy as jnp
+    from workloads.tracked import tracked_preset
 
-    from trackjax import RoadInput
-    from trackjax.vehicles.inplane import InplaneModel
+    import trackjax as tj
 
-    params, model = harness._tracked_preset(unit), InplaneModel()
+    params, model = tracked_preset(unit), tj.InplaneModel()
     rng = np.random.default_rng(1)
     q = jnp.asarray(rng.normal(size=(b, 2 * n + 1, params.n_wheels)) * 0.005)
-    return jax, params, model, RoadInput(q, jnp.zeros_like(q))
+    return jax, params, model, tj.RoadInput(q, jnp.zeros_like(q))
 
 
 def part_vf(a):
     import baselines_tracked as bt
-    import harness
     import jax
     import jax.numpy as jnp
+    from workloads.tracked import tracked_preset
 
-    from trackjax import RoadInput
-    from trackjax.vehicles.inplane import InplaneModel, InplaneState
+    import trackjax as tj
 
-    params, model = harness._tracked_preset(a.unit), InplaneModel()
+    params, model = tracked_preset(a.unit), tj.InplaneModel()
     prep = jax.jit(model.prepare)(params)
     c, st, b = bt.tracked_constants(params, prep.static), prep.static, a.vf_states
     rng = np.random.default_rng(0)
@@ -82,8 +80,8 @@ def part_vf(a):
 
     def vf(y, q, qd):
         hyd = {k: y[18 + 6 * j:24 + 6 * j] for j, k in enumerate(names)}
-        s = InplaneState(y[0], y[1], y[2], y[3], y[4:10], y[10:16], y[16], y[17], **hyd)
-        d = model.vector_field(0.0, s, (prep, RoadInput(q, qd)))
+        s = tj.InplaneState(y[0], y[1], y[2], y[3], y[4:10], y[10:16], y[16], y[17], **hyd)
+        d = model.vector_field(0.0, s, (prep, tj.RoadInput(q, qd)))
         return jnp.concatenate([jnp.ravel(v) for v in jax.tree_util.tree_leaves(d)])
 
     args = tuple(jnp.asarray(v) for v in (ys, qs, qds))
@@ -92,13 +90,13 @@ def part_vf(a):
     trans = sum(hlo.count(k) for k in ("exponential(", "log(", "tanh(", "sqrt(", "atan2(",
                                        "cosine(", "sine(", "log-plus-one(", "power("))
     t_jax = _cpu(lambda: jax.block_until_ready(co(*args)))
-    t_np = _cpu(lambda: bt.vector_field_np(c, bt._unpack(ys), qs, qds))
+    t_np = _cpu(lambda: bt.vector_field_np(c, bt.unpack_state(ys), qs, qds))
     line = (f"vf: per evaluation (one seed, 6 wheels), CPU ns: trackjax vmap {t_jax / b * 1e9:.0f}"
             f", numpy vectorised {t_np / b * 1e9:.0f}")
     if importlib.util.find_spec("numba") is not None:
         import numba
 
-        rhs = bt._numba_kernels(c.flags)[0]
+        rhs = bt.numba_kernels(c.flags)[0]
 
         @numba.njit
         def loop(cf, x, yy, q, qd, out):
@@ -121,7 +119,7 @@ def part_loop(a):
     jax, params, model, u = _setup(a.seeds, a.steps, a.unit)
     from jax import lax
 
-    from trackjax import simulate
+    import trackjax as tj
 
     def lean(p, uu):
         prep, y0 = model.prepare(p), model.initial_state(p, uu)
@@ -149,10 +147,10 @@ def part_loop(a):
         return y.z
 
     def sim(p, uu):
-        return simulate(model, p, uu, DT, outputs=OUTPUTS, save_every=5).y_final.z
+        return tj.simulate(model, p, uu, DT, outputs=OUTPUTS, save_every=5).y_final.z
 
     def sim_end(p, uu):
-        return simulate(model, p, uu, DT, outputs=("z",), save_every=a.steps).y_final.z
+        return tj.simulate(model, p, uu, DT, outputs=("z",), save_every=a.steps).y_final.z
 
     for name, fn in (("simulate (harness outputs)", sim), ("simulate, one output", sim_end),
                      ("lean scan, no outputs", lean)):
@@ -172,16 +170,16 @@ def part_static(a):
 
 
 def part_layout(a):
-    import harness
+    from workloads.tracked import TRACKED_LAYOUTS, layout_model
 
     jax, params, model, u = _setup(a.seeds, a.steps, a.unit)
-    from trackjax import simulate
+    import trackjax as tj
 
-    for lay in harness.TRACKED_LAYOUTS:
-        m = harness._layout_model(model, lay)
+    for lay in TRACKED_LAYOUTS:
+        m = layout_model(model, lay)
 
         def fn(p, uu, m=m):
-            sol = simulate(m, p, uu, DT, outputs=("gap",), save_every=5)
+            sol = tj.simulate(m, p, uu, DT, outputs=("gap",), save_every=5)
             return jax.tree_util.tree_leaves(sol.y_final)[0]
 
         t0 = time.process_time()
@@ -196,7 +194,7 @@ def part_compile(a):
     jax, params, model, u = _setup(1, a.steps, a.unit)
     import jax.numpy as jnp
 
-    from trackjax import replace, simulate
+    import trackjax as tj
 
     u = jax.tree_util.tree_map(lambda v: v[0], u)
     y0 = jax.jit(model.initial_state)(params, u)
@@ -219,21 +217,21 @@ def part_compile(a):
     timed("initial_state", model.initial_state, params, u)
     timed("vector_field", lambda p, y: model.vector_field(0.0, y, (model.prepare(p), u_at(0))),
           params, y0)
-    timed("simulate, y0 given", lambda p: simulate(model, p, u, DT, y0=y0, outputs=OUTPUTS,
-                                                   save_every=5).out["gap"], params)
-    timed("simulate", lambda p: simulate(model, p, u, DT, outputs=OUTPUTS,
-                                         save_every=5).out["gap"], params)
+    timed("simulate, y0 given", lambda p: tj.simulate(model, p, u, DT, y0=y0, outputs=OUTPUTS,
+                                                      save_every=5).out["gap"], params)
+    timed("simulate", lambda p: tj.simulate(model, p, u, DT, outputs=OUTPUTS,
+                                            save_every=5).out["gap"], params)
     theta = jnp.asarray([6.8e6, 6e-3, 6.2e6, 0.85e-3])
 
     def objective(th, chunk):
-        p = replace(params, {
+        p = tj.replace(params, {
             "suspension.unit.p0": th[0],
             "suspension.unit.tube_diameter": th[1],
             "track.tension_pressure": th[2],
             "suspension.unit.v0": th[3],
         })
-        out = simulate(model, p, u, DT, outputs=OUTPUTS, save_every=5,
-                       checkpoint_chunk=chunk).out
+        out = tj.simulate(model, p, u, DT, outputs=OUTPUTS, save_every=5,
+                          checkpoint_chunk=chunk).out
         return jnp.mean(out["gap"])
 
     timed("grad (4 parameters), checkpointed", jax.grad(lambda t: objective(t, 10)), theta)

@@ -27,7 +27,6 @@ with the machine, its load averages before and after, and every number.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -58,17 +57,9 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from trackjax import replace  # noqa: E402
-from trackjax.hydraulics.strut import PAPER_AS_WRITTEN  # noqa: E402
-from trackjax.road import profile_spectral  # noqa: E402
-from trackjax.simulate import best_chunk, simulate  # noqa: E402
-from trackjax.vehicles.inplane import (  # noqa: E402
-    InplaneModel,
-    inplane_inputs,
-    inplane_preset,
-)
+import trackjax as tj  # noqa: E402
 
-MODEL = InplaneModel()
+MODEL = tj.InplaneModel()
 DT, SAVE, SETTLE, SPEED, DX = 1e-3, 5, 1.0, 47 / 3.6, 0.03
 
 
@@ -77,21 +68,21 @@ def make_inputs(params, n_seeds, duration):
     x = np.asarray(params.stations)
     length = SPEED * duration + float(x[0] - x[-1]) + 0.2
     keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(0), i))(jnp.arange(n_seeds))
-    z = jax.vmap(lambda k: profile_spectral(k, "E", length, DX))(keys)
-    u = jax.jit(jax.vmap(lambda zz: inplane_inputs(params, zz, DX, SPEED, DT, n)))(z)
+    z = jax.vmap(lambda k: tj.profile_spectral(k, "E", length, DX))(keys)
+    u = jax.jit(jax.vmap(lambda zz: tj.inplane_inputs(params, zz, DX, SPEED, DT, n)))(z)
     return jax.tree_util.tree_map(np.asarray, u), n
 
 
 def objective(base, theta, u, n, dtype, chunk):
-    p = replace(base, {
+    p = tj.replace(base, {
         "suspension.unit.p0": theta[0],
         "suspension.unit.tube_diameter": theta[1],
         "track.tension_pressure": theta[2],
     })
     k0 = int(round(SETTLE / (DT * SAVE)))
     load = MODEL.prepare(p).static.wheel_load
-    o = simulate(MODEL, p, u, DT, outputs=("gap", "wheel_force_dyn", "span_jump"),
-                 save_every=SAVE, checkpoint_chunk=chunk, dtype=dtype).out
+    o = tj.simulate(MODEL, p, u, DT, outputs=("gap", "wheel_force_dyn", "span_jump"),
+                    save_every=SAVE, checkpoint_chunk=chunk, dtype=dtype).out
 
     def rms(x):
         return jnp.sqrt(jnp.mean(x[k0:] ** 2, axis=0))
@@ -102,11 +93,12 @@ def objective(base, theta, u, n, dtype, chunk):
 
 
 def _shard(tree):
+    """Seeds split over the devices (``trackjax.shard_seeds``) when B divides evenly; else
+    one device (padding would change the mean over seeds)."""
     devs = jax.devices()
     if len(devs) < 2 or ARGS.seeds % len(devs):
         return jax.device_put(tree)
-    mesh = jax.sharding.Mesh(np.array(devs), ("b",))
-    return jax.device_put(tree, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("b")))
+    return tj.shard_seeds(tree, tj.seed_mesh(devs))[0]
 
 
 def _time(compiled, args, repeats):
@@ -120,11 +112,11 @@ def _time(compiled, args, repeats):
 
 def main():
     load0 = os.getloadavg()
-    unit_fields = PAPER_AS_WRITTEN if ARGS.unit == "paper" else {}
-    base = inplane_preset(
+    unit_fields = tj.PAPER_AS_WRITTEN if ARGS.unit == "paper" else {}
+    base = tj.inplane_preset(
         "han2017_vehicle", overrides={f"suspension.unit.{k}": v for k, v in unit_fields.items()})
     u_np, n = make_inputs(base, ARGS.seeds, ARGS.duration)
-    chunk = best_chunk(n)
+    chunk = tj.best_chunk(n)
     rows = []
     for name in ARGS.dtypes.split(","):
         dtype = {"float64": jnp.float64, "float32": jnp.float32}[name]
@@ -170,7 +162,7 @@ def main():
                        "devices": len(jax.devices()), "jax": jax.__version__,
                        "load_avg_before": load0, "load_avg_after": os.getloadavg()},
            "rows": rows}
-    Path(ARGS.out).write_text(json.dumps(res, indent=1))
+    tj.write_json(ARGS.out, res, indent=1)
     print(f"written: {ARGS.out}")
 
 

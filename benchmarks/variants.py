@@ -1,16 +1,17 @@
-"""Speed habits (DESIGN.md item 11) and proposed changes to simulate.py, measured (issue 7).
+"""Speed habits (DESIGN.md item 11) and proposed changes to simulate.py, measured.
 
     python benchmarks/variants.py [--seeds 1024] [--duration 10] [--repeats 3]
 
-Same workload and inputs as benchmarks/harness.py (quarter car, Model-1 strut, DLC per
-seed). Every variant computes the same DLC (deviation from trackjax.simulate in float64
-printed) and is timed like the harness (compile separately, one warm-up; wall and CPU
-time; XLA temp buffers), except that the repeats are interleaved over the variants and
-the minimum is reported, which is what survives a machine shared with other jobs.
+Same workload and inputs as the harness (benchmarks/workloads/quarter_car.py: quarter
+car, Model-1 strut, DLC per seed). Every variant computes the same DLC (deviation from
+trackjax.simulate in float64 printed) and is timed like the harness (compile separately,
+one warm-up; wall and CPU time; XLA temp buffers), except that the repeats are
+interleaved over the variants and the minimum is reported, which is what survives a
+machine shared with other jobs.
 
-Models here are duck-typed models for ``trackjax.simulate`` (DESIGN.md item 4) written
-from the same equations as benchmarks/baselines.py, in variants: state as a NamedTuple
-of scalars or stacked in a (4,) vector; ``x**n`` as ``exp(n log x)`` or ``jnp.power``;
+Models here subclass ``trackjax.Model`` (DESIGN.md item 4) and are written from the
+same equations as benchmarks/baselines.py, in variants: state as a NamedTuple of scalars
+or stacked in a (4,) vector; ``x**n`` as ``exp(n log x)`` or ``jnp.power``;
 loop constants (c2, p0 a2, 1/m) computed once in ``prepare`` or in the vector field.
 ``lean_rk4`` is simulate's RK4 loop reduced to what this workload needs, in variants:
 ``unroll``; three input streams (u_start, u_half, u_end: as simulate) or two (u_half,
@@ -32,6 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+import trackjax as tj
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
@@ -42,7 +45,7 @@ class S(NamedTuple):
     v_a: object
 
 
-class HandQC:
+class HandQC(tj.Model):
     """Quarter car with the Model-1 strut, written out (see benchmarks/baselines.py)."""
 
     def __init__(self, state="tuple", power="explog", hoist=False):
@@ -117,8 +120,6 @@ def lean_rk4(model, params, q, qd, dt, k0, *, streams=3, accumulate=False, unrol
     import jax.numpy as jnp
     from jax import lax
 
-    from trackjax import RoadInput
-
     c = model.prepare(params)
     f = model.vector_field
     tmap = jax.tree_util.tree_map
@@ -136,8 +137,8 @@ def lean_rk4(model, params, q, qd, dt, k0, *, streams=3, accumulate=False, unrol
     def ftd(y, u):
         return model.outputs(c, y, u)["tire_force"] - fs
 
-    y0 = model.initial_state(params, RoadInput(q, qd))
-    u = lambda sl: RoadInput(q[sl], qd[sl])
+    y0 = model.initial_state(params, tj.RoadInput(q, qd))
+    u = lambda sl: tj.RoadInput(q[sl], qd[sl])
     ustart, uhalf, uend = u(slice(0, -1, 2)), u(slice(1, None, 2)), u(slice(2, None, 2))
     acc0 = jnp.where(k0 == 0, ftd(y0, u(0)) ** 2, 0.0)
 
@@ -192,15 +193,13 @@ def indexed_rk4(model, params, q, qd, dt, k0, checkpoint_chunk=None):
     import jax.numpy as jnp
     from jax import lax
 
-    from trackjax import RoadInput
-
     c = model.prepare(params)
     f = model.vector_field
     tmap = jax.tree_util.tree_map
     n = (q.shape[0] - 1) // 2
     fs = c.static_load()
-    at = lambda j: RoadInput(lax.dynamic_index_in_dim(q, j, keepdims=False),
-                             lax.dynamic_index_in_dim(qd, j, keepdims=False))
+    at = lambda j: tj.RoadInput(lax.dynamic_index_in_dim(q, j, keepdims=False),
+                                lax.dynamic_index_in_dim(qd, j, keepdims=False))
 
     def body(carry, k):
         y, acc = carry
@@ -214,7 +213,7 @@ def indexed_rk4(model, params, q, qd, dt, k0, checkpoint_chunk=None):
         f_t = model.outputs(c, y, u1)["tire_force"] - fs
         return (y, acc + jnp.where(k + 1 >= k0, f_t * f_t, 0.0)), None
 
-    y0 = model.initial_state(params, RoadInput(q, qd))
+    y0 = model.initial_state(params, tj.RoadInput(q, qd))
     acc0 = jnp.where(k0 == 0, (model.outputs(c, y0, at(0))["tire_force"] - fs) ** 2, 0.0)
     ks = jnp.arange(n)
     if checkpoint_chunk is None:
@@ -231,15 +230,14 @@ def grad_memory(a):
 
     import jax
     import jax.numpy as jnp
-    from harness import _xla_temp_mb, quarter_car_workload
-
-    from trackjax.simulate import best_chunk
+    from workloads.base import xla_temp_mb
+    from workloads.quarter_car import DESIGN, quarter_car_workload
 
     print(f"gradient of mean DLC w.r.t. (p0, a13, a12, v0), B = {a.seeds}, float64; "
           "XLA temp MB (compile only), then one checked run at the longest duration")
     print("| N | simulate plain | simulate √N | indexed_rk4 plain | indexed_rk4 √N | "
           "indexed √N / plain |\n|---:|---:|---:|---:|---:|---:|")
-    design = ("p0", "a13", "a12", "v0")
+    design = DESIGN
     for d in a.grad_durations:
         wl = quarter_car_workload(duration=d, settle=0.1 * d)
         n, k0 = wl.n_steps, int(round(0.1 * d / 1e-3))
@@ -257,16 +255,16 @@ def grad_memory(a):
             return jax.jit(jax.grad(obj))
 
         cells, comps = [], {}
-        for name, ck in (("sim", None), ("sim_ck", best_chunk(n))):
+        for name, ck in (("sim", None), ("sim_ck", tj.best_chunk(n))):
             g = objective(fn_sim(ck), 0)
             comps[name] = g.lower(th, p, {"q": shape, "qdot": shape}).compile()
-            cells.append(_xla_temp_mb(comps[name]))
-        for name, ck in (("idx", None), ("idx_ck", best_chunk(n))):
+            cells.append(xla_temp_mb(comps[name]))
+        for name, ck in (("idx", None), ("idx_ck", tj.best_chunk(n))):
             fn = lambda p, inp, ck=ck, k0=k0: indexed_rk4(HandQC(), p, inp["q"], inp["qdot"],
                                                           1e-3, k0, ck)
             g = objective(fn, 1)
             comps[name] = g.lower(th, p, {"q": shape_t, "qdot": shape_t}).compile()
-            cells.append(_xla_temp_mb(comps[name]))
+            cells.append(xla_temp_mb(comps[name]))
         print(f"| {n} | " + " | ".join(f"{x:.1f}" for x in cells) +
               f" | {100 * cells[3] / cells[2]:.2f} % |", flush=True)
     host = wl.make_inputs(a.seeds)
@@ -314,7 +312,8 @@ def main(argv=None):
     import jax.numpy as jnp
 
     jax.config.update("jax_enable_x64", True)
-    from harness import _xla_temp_mb, quarter_car_workload
+    from workloads.base import xla_temp_mb
+    from workloads.quarter_car import quarter_car_workload
 
     dt = 1e-3
     wl = quarter_car_workload(duration=a.duration, dt=dt, settle=a.settle)
@@ -322,13 +321,12 @@ def main(argv=None):
     host = wl.make_inputs(a.seeds)
     lean = lambda model, **kw: (lambda p, inp: lean_rk4(model, p, inp["q"], inp["qdot"], dt, k0,
                                                         **kw))
-    from trackjax import RoadInput, simulate
     from trackjax.metrics import dlc as dlc_metric
 
     def via_simulate(model):
         def fn(p, inp):
-            sol = simulate(model, p, RoadInput(inp["q"], inp["qdot"]), dt,
-                           outputs=("tire_force",))
+            sol = tj.simulate(model, p, tj.RoadInput(inp["q"], inp["qdot"]), dt,
+                              outputs=("tire_force",))
             y = sol.y_final
             return (dlc_metric(sol.out["tire_force"][k0:], p.static_load()),
                     jnp.stack(y) if isinstance(y, tuple) else y)
@@ -409,7 +407,7 @@ def main(argv=None):
             print(f"| {r['key']} | {r['label']} | {jnp.dtype(dtype).name} | {r['c_s']:.2f} | "
                   f"{min(r['walls']):.3f} | {cpu:.3f} | {statistics.median(r['cpus']):.3f} | "
                   f"{cpu / (a.seeds * n) * 1e9:.1f} | {base / cpu:.2f}× | "
-                  f"{_xla_temp_mb(r['comp']):.0f} | {r['dev']:.1e} |", flush=True)
+                  f"{xla_temp_mb(r['comp']):.0f} | {r['dev']:.1e} |", flush=True)
         del runs, placed
 
 

@@ -1,7 +1,7 @@
-"""Design space: named design variables, bounds, smooth transforms, and their write-back.
+"""Design space: design variables on explicit parameter paths, bounds, smooth transforms.
 
-A design is a point x of physical values (SI) of a few named parameters; the optimiser
-works on an unconstrained vector u with one entry per variable. Transforms (per variable):
+A design is a point x of physical values (SI) of a few parameters; the optimiser works on
+an unconstrained vector u with one entry per variable. Transforms (per variable):
 
 * ``"loglogit"`` (default): log x = log lo + (log hi - log lo) sigmoid(u). Bounded, and
   equal relative steps in x for equal steps in u: the natural scale for areas, diameters
@@ -11,43 +11,59 @@ works on an unconstrained vector u with one entry per variable. Transforms (per 
 
 The inverse maps are exact, so u of the baseline design is finite whenever lo < x < hi.
 
-Write-back (the simulator needs no change): a design is written into the model's
-parameter pytree by ``dataclasses.replace`` (quarter car: the strut's fields) or
-``inplane_replace`` (tracked vehicle). Names:
+Write-back (the simulator needs no change): every variable names the parameter it sets
+by an explicit path into the model's parameter pytree, written with ``trackjax.replace``:
 
-quarter car (seed 003 strut): ``p0`` [Pa], ``a12`` [m^2], ``a13`` [m^2] (any Seed003Strut /
-ConsistentStrut field name is accepted).
-in-plane vehicle (seed 001): ``d`` = tube_diameter [m], ``p0`` [Pa], ``p_T`` =
-tension_pressure [Pa]; per-axle variants ``d_front``, ``d_rear``, ``p0_front``, ``p0_rear``
-set the front / rear half of the road-wheel stations (a per-wheel array leaf; stations are
-ordered front to rear). A per-axle variant and its shared name cannot both be variables.
+    quarter car:       "strut.p0", "strut.a12", "strut.a13", "body_mass", ...
+    in-plane vehicle:  "suspension.unit.tube_diameter", "suspension.unit.p0",
+                       "track.tension_pressure", "stations[2]", ...
+
+An index or slice into an array leaf sets part of it: "suspension.unit.p0[0:3]" (the
+front three stations, stations ordered front to rear) on a base whose unit holds
+per-station arrays (a study's ``[base] overrides``, e.g. ``"suspension.unit.p0" =
+[6.8e6, 6.8e6, 6.8e6, 6.8e6, 6.8e6, 6.8e6]``). So per-station and per-knot variables need
+no code of their own. ``trackjax.leaf_paths(base)`` lists the paths a base accepts.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["Variable", "Design", "TRANSFORMS", "INPLANE_NAMES"]
+from trackjax import get_path, leaf_paths, replace
+
+__all__ = ["Variable", "Design", "TRANSFORMS", "PATH_FORM", "variables_from_table"]
 
 TRANSFORMS = ("loglogit", "logit", "log")
-INPLANE_NAMES = {"d": "tube_diameter", "p0": "p0", "p_T": "tension_pressure"}
-_AXLE = ("_front", "_rear")
+PATH_FORM = ("an explicit parameter path: field names joined by '.', each optionally "
+             "indexed [i] or [a:b], e.g. 'strut.a12', 'suspension.unit.tube_diameter', "
+             "'track.tension_pressure', 'suspension.unit.p0[0:3]'")
+_TRAILING_INDEX = re.compile(r"\[[^\]]*\]$")
+
+
+class _Leaf(NamedTuple):
+    """Holds an array of element labels, to read which elements an index path selects."""
+
+    leaf: Any
 
 
 @dataclasses.dataclass(frozen=True)
 class Variable:
     """One design variable.
 
-    name: parameter name (see module doc); lo, hi: bounds in SI units, 0 < lo < hi;
-    init: baseline value (lo < init < hi); transform: one of TRANSFORMS; unit: for reports;
-    scale: factor from SI to the reported unit (e.g. 1e3 for mm).
+    name: label in reports; path: where it goes in the parameter pytree (module doc);
+    lo, hi: bounds in SI units, 0 < lo < hi; init: baseline value (lo < init < hi);
+    transform: one of TRANSFORMS; unit: for reports; scale: factor from SI to the reported
+    unit (e.g. 1e3 for mm).
     """
 
     name: str
+    path: str
     lo: float
     hi: float
     init: float
@@ -56,6 +72,9 @@ class Variable:
     scale: float = 1.0
 
     def validate(self):
+        if not isinstance(self.path, str) or not self.path.strip():
+            raise ValueError(f"variable {self.name!r}: path = {self.path!r}; allowed: "
+                             f"{PATH_FORM}")
         if self.transform not in TRANSFORMS:
             raise ValueError(f"variable {self.name!r}: transform = {self.transform!r}; "
                              f"allowed: {', '.join(TRANSFORMS)}")
@@ -89,14 +108,11 @@ class Variable:
 
 @dataclasses.dataclass(frozen=True)
 class Design:
-    """A tuple of Variables for a model kind ("quarter_car" or "inplane")."""
+    """A tuple of Variables, written into a parameter pytree by their paths."""
 
     variables: tuple
-    model: str
 
     def validate(self):
-        if self.model not in ("quarter_car", "inplane"):
-            raise ValueError(f"design model = {self.model!r}; allowed: quarter_car, inplane")
         if not self.variables:
             raise ValueError("a design needs at least one variable")
         names = [v.name for v in self.variables]
@@ -104,16 +120,42 @@ class Design:
             raise ValueError(f"duplicate design variables in {names}")
         for v in self.variables:
             v.validate()
-            if self.model == "inplane":
-                root = _root(v.name)
-                if root not in INPLANE_NAMES:
-                    raise ValueError(f"in-plane design variable {v.name!r}; allowed: "
-                                     + ", ".join(f"{k}, {k}_front, {k}_rear"
-                                                 for k in INPLANE_NAMES))
-                if root == "p_T" and v.name != root:
-                    raise ValueError("p_T acts on the one tensioner: no per-axle variant")
-                if v.name != root and root in names:
-                    raise ValueError(f"{v.name!r} and {root!r} cannot both be variables")
+        paths = [v.path.replace(" ", "") for v in self.variables]
+        for i, a in enumerate(paths):
+            for j, b in enumerate(paths):
+                if i != j and (a == b or b.startswith(a + "[") or b.startswith(a + ".")):
+                    raise ValueError(f"variables {names[i]!r} ({self.variables[i].path}) and "
+                                     f"{names[j]!r} ({self.variables[j].path}) cannot both be "
+                                     "variables: the first path contains the second")
+        return self
+
+    def check(self, base):
+        """Raise ValueError unless every variable's path names an array leaf of ``base``
+        (or an index / slice into one), and no two variables set the same element."""
+        leaves = set(leaf_paths(base))
+        owner = {}  # (leaf path, flat element index) -> variable name
+        for v in self.variables:
+            path = v.path.replace(" ", "")
+            target = path
+            while target not in leaves and _TRAILING_INDEX.search(target):
+                target = _TRAILING_INDEX.sub("", target)
+            if target not in leaves:
+                shown = ", ".join(sorted(leaves))
+                raise ValueError(f"variable {v.name!r}: path {v.path!r} is not an array leaf of "
+                                 f"{type(base).__name__}; allowed: {PATH_FORM}; the leaves of "
+                                 f"this base are: {shown}")
+            try:
+                get_path(base, path)
+            except ValueError as e:
+                raise ValueError(f"variable {v.name!r}: {e}") from None
+            shape = np.shape(get_path(base, target))
+            labels = np.arange(int(np.prod(shape))).reshape(shape)
+            elements = np.asarray(get_path(_Leaf(labels), "leaf" + path[len(target):]))
+            for e in elements.ravel().tolist():
+                other = owner.setdefault((target, e), v.name)
+                if other != v.name:
+                    raise ValueError(f"variables {other!r} and {v.name!r} both set element {e} "
+                                     f"of {target}; allowed: paths that do not overlap")
         return self
 
     @property
@@ -138,44 +180,27 @@ class Design:
 
     def apply(self, base, x):
         """Parameter pytree ``base`` with the design ``x`` (SI values, traced ok) written in."""
-        vals = {v.name: x[i] for i, v in enumerate(self.variables)}
-        if self.model == "quarter_car":
-            strut = dataclasses.replace(base.strut, **vals)
-            return dataclasses.replace(base, strut=strut)
-        from trackjax.vehicles.inplane import inplane_replace
-
-        n = len(base.stations)
-        front = np.arange(n) < (n + 1) // 2
-        out = {}
-        for root, field in INPLANE_NAMES.items():
-            if root in vals:
-                out[field] = vals[root]
-            elif any(root + s in vals for s in _AXLE):
-                cur = getattr(base.suspension.unit, field)
-                f = vals.get(root + "_front", cur)
-                r = vals.get(root + "_rear", cur)
-                out[field] = jnp.where(jnp.asarray(front), f, r)
-        return inplane_replace(base, **out)
+        return replace(base, {v.path: x[i] for i, v in enumerate(self.variables)})
 
     def describe(self, x) -> dict:
         """{name: value in the reported unit} of a design x."""
         return {v.name: float(x[i]) * v.scale for i, v in enumerate(self.variables)}
 
 
-def _root(name: str) -> str:
-    for s in _AXLE:
-        if name.endswith(s):
-            return name[: -len(s)]
-    return name
-
-
 def variables_from_table(rows) -> tuple:
     """Variables from a list of TOML tables (keys as the Variable fields)."""
     allowed = {f.name for f in dataclasses.fields(Variable)}
+    required = {f.name for f in dataclasses.fields(Variable)
+                if f.default is dataclasses.MISSING}
     out = []
     for row in rows:
         unknown = set(row) - allowed
         if unknown:
             raise ValueError(f"unknown variable keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+        if "path" not in row:
+            raise ValueError(f"variable {row.get('name')!r}: no path; allowed: {PATH_FORM}")
+        missing = required - set(row)
+        if missing:
+            raise ValueError(f"variable {row.get('name')!r}: missing keys {sorted(missing)}")
         out.append(Variable(**row).validate())
     return tuple(out)

@@ -28,17 +28,18 @@ all metrics finite, gas_frac_min >= GAS_FRAC_MIN and (in-plane) hull peak accele
 below DIVERGED_ACC. An invalid design gets the objective INVALID_J (finite, far above any
 valid value) so that a line search backs off from it; the runner rejects it with a message.
 
-Quarter-car metrics (seed 003 Seed003Strut; per run, after ``settle`` s):
-  dlc (seed 003 eq. 18), dlc_ratio = 3 dlc (the one-third criterion F_rms < F_s/3),
-  body_acc_rms [m/s^2], body_acc_wk_rms (ISO 2631-1 Wk) [m/s^2], absorbed_power [W],
-  stroke_rms [m] (about static), stroke_ratio = stroke_rms / (s_gas / 3) with s_gas = V0/A3
-  the compression at which the gas volume vanishes (the strut's usable stroke).
-In-plane tracked-vehicle metrics (seed 001 Table 1, worst of the road wheels, as
-trackjax/studies/seed001.py ``per_seed``):
+The per-run metrics are the vehicle kernels of trackjax.metrics.vehicles (equations and
+sources in its docstring), run after ``settle`` s:
+quarter car (QC_METRICS): dlc (seed 003 eq. 18), dlc_ratio = 3 dlc (the one-third
+  criterion F_rms < F_s/3), body_acc_rms [m/s^2], body_acc_wk_rms (ISO 2631-1 Wk) [m/s^2],
+  absorbed_power [W], stroke_rms [m] (about static), stroke_ratio = stroke_rms / (s_gas / 3)
+  with s_gas the strut's usable stroke (V0/A3 for the seed-003 strut), gas_frac_min;
+in-plane tracked vehicle (INPLANE_METRICS; seed 001 Table 1, worst of the road wheels):
   D_rms [m] track-wheel gap, D_ratio = D_rms / (58 mm / 3); F_rms [N] dynamic wheel force of
   the wheel with the largest F_ratio = F_rms / (static load / 3); S_rms [m], S_ratio =
   S_rms / (200 mm / 3); W_rms [m] track jumping, W_ratio = W_rms / (50 mm / 3);
-  hull_acc_rms, driver_wk_rms [m/s^2], driver_ap [W] (driver station).
+  hull_acc_rms, driver_wk_rms [m/s^2], driver_ap [W] (driver station), gas_frac_min,
+  peak_acc (hull peak acceleration, the divergence guard).
 ``max`` over wheels is differentiable almost everywhere (the gradient is the worst wheel's).
 """
 
@@ -53,25 +54,31 @@ import jax.numpy as jnp
 import numpy as np
 
 from optimize.design import Design
-from trackjax.metrics import (
-    DESIGN_STROKE_M,
-    GROUSER_HEIGHT_M,
-    absorbed_power,
-    dlc,
-    rms,
-    wk_weighted_rms,
+from trackjax import (
+    ISO8608_GQ0,
+    InplaneModel,
+    QuarterCar,
+    RoadInput,
+    best_chunk,
+    check_step,
+    quarter_car_preset,
+    quarter_car_road,
+    simulate,
 )
-from trackjax.road import ISO8608_GQ0, quarter_car_road
-from trackjax.simulate import simulate
-from trackjax.vehicles.quarter_car import QuarterCar, quarter_car_preset
+from trackjax.metrics.vehicles import (
+    DIVERGED_ACC,
+    QUARTER_CAR_OUTPUTS,
+    TRACKED_OUTPUTS,
+    quarter_car_metrics,
+    tracked_metrics,
+)
 
 __all__ = ["Condition", "SimConfig", "Problem", "QC_METRICS", "INPLANE_METRICS",
-           "GAS_FRAC_MIN", "INVALID_J", "chunk_for"]
+           "GAS_FRAC_MIN", "INVALID_J", "DIVERGED_ACC", "MODELS", "RUNS", "quarter_car_run",
+           "inplane_run", "step_check", "quarter_car_base"]
 
 GAS_FRAC_MIN = 0.05  # smallest admissible gas volume / reference volume [-]
 INVALID_J = 1.0e6  # objective of a rejected (invalid) design [-]
-DIVERGED_ACC = 1000.0  # hull peak acceleration of a diverged in-plane run [m/s^2]
-ENGAGE_LENGTH_M = 0.05  # track-sprocket engagement length (trackjax.studies.seed001)
 QC_METRICS = ("dlc", "dlc_ratio", "body_acc_rms", "body_acc_wk_rms", "absorbed_power",
               "stroke_rms", "stroke_ratio", "gas_frac_min")
 INPLANE_METRICS = ("D_rms", "D_ratio", "F_rms", "F_ratio", "S_rms", "S_ratio", "W_rms",
@@ -136,80 +143,43 @@ class SimConfig:
         return int(round(self.settle / (self.dt * self.save_every)))
 
 
-def chunk_for(n: int, save_every: int) -> int:
-    """Checkpoint chunk: the divisor of n that is a multiple of save_every closest to sqrt(n)."""
-    cands = [c for c in range(save_every, n + 1, save_every) if n % c == 0]
-    return min(cands, key=lambda c: abs(math.log(c / math.sqrt(n))))
-
-
 # ----------------------------------------------------------------------------- per run
 _QC = QuarterCar()
+_INPLANE = InplaneModel()
 
 
-def _qc_run(params, u, sim: SimConfig):
-    chunk = chunk_for(sim.n_steps, 1) if sim.checkpoint else None
-    o = simulate(_QC, params, u, sim.dt, outputs=("tire_force", "body_acc", "stroke"),
-                 checkpoint_chunk=chunk).out
-    k0 = int(round(sim.settle / sim.dt))
-    st = params.strut
-    acc = o["body_acc"][k0:]
-    s = o["stroke"][k0:]
-    s_gas = st.v0 / st.a3 if hasattr(st, "a3") else st.v0 / st.a2
-    d = dlc(o["tire_force"][k0:], params.static_load())
-    s_rms = rms(s - o["stroke"][0])
-    return {
-        "dlc": d, "dlc_ratio": 3.0 * d, "body_acc_rms": rms(acc),
-        "body_acc_wk_rms": wk_weighted_rms(acc, sim.dt),
-        "absorbed_power": absorbed_power(acc, sim.dt),
-        "stroke_rms": s_rms, "stroke_ratio": s_rms / (s_gas / 3.0),
-        "gas_frac_min": 1.0 - jnp.max(o["stroke"]) / s_gas,
-    }
+def quarter_car_run(params, u, sim: SimConfig) -> dict:
+    """Metrics of one quarter-car run on the road input ``u`` (trackjax.metrics.vehicles
+    quarter_car_metrics); two-level checkpointing with chunks of ``trackjax.best_chunk(N)``
+    if ``sim.checkpoint``."""
+    chunk = best_chunk(sim.n_steps) if sim.checkpoint else None
+    o = simulate(_QC, params, u, sim.dt, outputs=QUARTER_CAR_OUTPUTS, checkpoint_chunk=chunk).out
+    return quarter_car_metrics(params, o, sim.dt, sim.settle)
 
 
-def _inplane_run(params, u, sim: SimConfig):
-    from trackjax.vehicles.inplane import InplaneModel
-
-    model = InplaneModel()
-    load = model.prepare(params).static.wheel_load
-    chunk = chunk_for(sim.n_steps, sim.save_every) if sim.checkpoint else None
-    o = simulate(model, params, u, sim.dt, save_every=sim.save_every, checkpoint_chunk=chunk,
-                 outputs=("gap", "wheel_force_dyn", "stroke", "stroke_dyn", "span_jump",
-                          "hull_acc", "driver_acc")).out
-    k0, h = sim.k0, sim.dt * sim.save_every
-
-    def rms0(x):
-        return jnp.sqrt(jnp.mean(x[k0:] ** 2, axis=0))
-
-    gap, force, stroke = rms0(o["gap"]), rms0(o["wheel_force_dyn"]), rms0(o["stroke_dyn"])
-    ratio = force / (load / 3.0)
-    worst = jnp.argmax(ratio)
-    unit = params.suspension.unit
-    w = rms0(o["span_jump"])
-    d_rms, s_rms = jnp.max(gap), jnp.max(stroke)
-    return {
-        "D_rms": d_rms, "D_ratio": d_rms / (GROUSER_HEIGHT_M / 3.0),
-        "F_rms": force[worst], "F_ratio": jnp.max(ratio),
-        "S_rms": s_rms, "S_ratio": s_rms / (DESIGN_STROKE_M / 3.0),
-        "W_rms": w, "W_ratio": w / (ENGAGE_LENGTH_M / 3.0),
-        "hull_acc_rms": rms0(o["hull_acc"]),
-        "driver_wk_rms": wk_weighted_rms(o["driver_acc"], h, k0),
-        "driver_ap": absorbed_power(o["driver_acc"], h, k0),
-        "gas_frac_min": jnp.min(1.0 - unit.area * jnp.max(o["stroke"], axis=0) / unit.v0),
-        "peak_acc": jnp.max(jnp.abs(o["hull_acc"])),
-    }
+def inplane_run(params, u, sim: SimConfig) -> dict:
+    """Metrics of one in-plane tracked-vehicle run on the road input ``u``
+    (trackjax.metrics.vehicles tracked_metrics, with the HPS unit's gas fraction);
+    checkpoint chunks of ``trackjax.best_chunk(N, save_every)`` if ``sim.checkpoint``."""
+    chunk = best_chunk(sim.n_steps, sim.save_every) if sim.checkpoint else None
+    load = _INPLANE.prepare(params).static.wheel_load
+    o = simulate(_INPLANE, params, u, sim.dt, save_every=sim.save_every, checkpoint_chunk=chunk,
+                 outputs=TRACKED_OUTPUTS).out
+    return tracked_metrics(o, load, sim.dt * sim.save_every, sim.settle,
+                           unit=params.suspension.unit)
 
 
-def _check_step(model: str, base, dt: float) -> dict:
-    """The boundary dt check (trackjax.stepsize) on the baseline design, on a level road."""
-    from trackjax.road import RoadInput
-    from trackjax.stepsize import check_step
+RUNS = {"quarter_car": quarter_car_run, "inplane": inplane_run}
+"""The per-run metrics function of each model kind."""
+MODELS = tuple(RUNS)
 
+
+def step_check(model: str, base, dt: float) -> dict:
+    """The boundary dt check (trackjax.check_step) on the baseline design, on a level road."""
     if model == "quarter_car":
         sim_model, shape = _QC, (3,)
     else:
-        from trackjax.vehicles.inplane import InplaneModel
-
-        sim_model, shape = InplaneModel(), (3, base.n_wheels)
+        sim_model, shape = _INPLANE, (3, base.n_wheels)
     flat = jnp.zeros(shape, dtype=jnp.result_type(float))
     return check_step(sim_model, base, RoadInput(q=flat, qdot=flat), dt)
 
@@ -219,7 +189,7 @@ def _check_step(model: str, base, dt: float) -> dict:
 def _compiled(design: Design, model: str, sim: SimConfig, names: tuple):
     """(metrics_fn, value_fn) for a problem structure; data (roads, weights) are arguments,
     so problems that differ only in roads, speeds or weights share one compiled program."""
-    run = _qc_run if model == "quarter_car" else _inplane_run
+    run = RUNS[model]
     i_gas = names.index("gas_frac_min")
 
     def metrics(u, base, inputs):
@@ -259,7 +229,9 @@ class Problem:
 
     def __init__(self, model, base, design: Design, conditions, sim: SimConfig, terms: dict,
                  constraints: dict | None = None, penalty: float = 100.0, inputs=None):
-        self.model, self.base, self.design = model, base, design.validate()
+        if model not in MODELS:
+            raise ValueError(f"model = {model!r}; allowed: {', '.join(MODELS)}")
+        self.model, self.base, self.design = model, base, design.validate().check(base)
         self.conditions = tuple(c.validate() for c in conditions)
         self.sim = sim.validate()
         self.names = QC_METRICS if model == "quarter_car" else INPLANE_METRICS
@@ -274,7 +246,7 @@ class Problem:
         if not (math.isfinite(penalty) and penalty >= 0):
             raise ValueError(f"penalty = {penalty!r}; allowed: finite >= 0")
         self.terms, self.constraints, self.penalty = dict(terms), constraints, float(penalty)
-        self.step_report = _check_step(model, base, self.sim.dt)
+        self.step_report = step_check(model, base, self.sim.dt)
         self._metrics, self._value = _compiled(self.design, model, self.sim, self.names)
         w = np.array([c.weight for c in self.conditions])
         idx = {k: i for i, k in enumerate(self.names)}
@@ -320,7 +292,7 @@ class Problem:
                 qs.append(u.q)
                 qds.append(u.qdot)
             return type(u)(jnp.concatenate(qs), jnp.concatenate(qds))
-        from trackjax.studies import seed001
+        from trackjax.papers import seed001
 
         cfg = self.seed001_config()
         length = seed001.road_length(cfg, self.base)
@@ -336,8 +308,8 @@ class Problem:
         return type(u)(jnp.asarray(np.concatenate(qs)), jnp.asarray(np.concatenate(qds)))
 
     def seed001_config(self, **kw):
-        """The trackjax.studies.seed001 Config with this problem's roads (same seeds)."""
-        from trackjax.studies import seed001
+        """The trackjax.papers.seed001 Config with this problem's roads (same seeds)."""
+        from trackjax.papers import seed001
 
         s = self.sim
         speeds = tuple(sorted({c.speed_kmh for c in self.conditions}))

@@ -1,15 +1,16 @@
 """Results of a study: results.json, report.md and figures (history, final vs baseline,
-objective slices, convergence against the baselines; d_sweep: sweep curves with the
-gradient optima; comfort_limit: the speed scan)."""
+objective slices, convergence against the gradient-free methods; d_sweep: sweep curves
+with the gradient optima; comfort_limit: the speed scan). Files are written atomically
+(trackjax.write_json; results.json holds no NaN: non-finite values are null)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from optimize.study import finite
+from trackjax import write_json
+from trackjax import write_text
 
 
 def _plt():
@@ -273,7 +274,7 @@ def write(res, outdir) -> Path:
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     figs = figures(res, outdir)
-    (outdir / "results.json").write_text(json.dumps(finite(res), indent=1))
+    write_json(outdir / "results.json", res, indent=1)
     md = outdir / "report.md"
-    md.write_text(markdown(res, figs))
+    write_text(md, markdown(res, figs))
     return md

@@ -17,8 +17,8 @@ Per iteration:
   that is not a descent direction resets the memory (steepest descent). The one compiled
   value_and_grad is shared by every start, every Problem of the same structure (e.g. the
   speeds of a sweep), the finite-difference check and the cost measurement; a line search
-  compiled inside the step (optax's zoom search in ``lax.while_loop``) took minutes to
-  compile for the tracked vehicle, once per Problem.
+  compiled inside the step (optax's zoom search in ``lax.while_loop``) would be compiled
+  once per Problem, and is slow to compile for the tracked vehicle.
 
 Rejection: an evaluation whose metrics are not finite, or which drives a gas volume below
 GAS_FRAC_MIN of its reference volume (objectives.py), is invalid. If the design a step
@@ -29,20 +29,22 @@ the start stops. Invalid values are never recorded as results (no NaN is written
 Stopping rules (each start): ``max_iter`` iterations; gradient norm in u below ``gtol``;
 relative decrease of the best objective below ``ftol`` over ``patience`` iterations.
 
-Checkpoint: every ``checkpoint_every`` iterations the whole runner state (current start,
-u, optimiser state leaves, history, counters, finished starts) is written to one .npz file
-through a temporary file and ``os.replace`` (atomic on POSIX): a run killed at any moment
-leaves the previous checkpoint intact, and a resumed run repeats exactly the computation
-of an uninterrupted one (same inputs, deterministic CPU kernels), so it ends with the same
-design (tests/test_optimize_run.py).
+Checkpoint: every ``checkpoint_every`` iterations, and at the end of every start, the
+whole runner state (current start, u, optimiser state leaves, history, counters, finished
+starts) is written to one JSON file by ``trackjax.write_json`` (a temporary file in the
+same folder, then ``os.replace``: atomic on POSIX). The optimiser state's float leaves are
+stored as hexadecimal floats (exact, inf / NaN included) with their dtype and shape; the
+history's floats are exact decimal round trips (non-finite entries, e.g. the constraint
+ratio -inf of a metric without a constraint, become null, as in results.json). A run
+killed at any moment leaves the previous checkpoint intact, and a resumed run repeats
+exactly the computation of an uninterrupted one (same inputs, deterministic CPU kernels),
+so it ends with the same design (tests/test_optimize_run.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -51,7 +53,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-__all__ = ["OptConfig", "optimise", "measure_grad_cost", "Interrupted"]
+from optimize.objectives import GAS_FRAC_MIN
+from trackjax import read_json, write_json
+
+__all__ = ["OptConfig", "optimise", "measure_grad_cost", "Interrupted", "save_checkpoint",
+           "load_checkpoint"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,38 +126,37 @@ def measure_grad_cost(problem, u=None, repeats=3) -> dict:
 
 
 # ----------------------------------------------------------------------------- checkpoint
-def _save(path: Path, state: dict, opt_state):
-    leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(opt_state)]
-    meta = json.dumps(state, default=_json_default)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, meta=np.array(meta), n_leaves=np.array(len(leaves)),
-                 **{f"leaf{i}": x for i, x in enumerate(leaves)})
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+def _encode_leaf(x) -> dict:
+    a = np.asarray(x)
+    flat = a.ravel().tolist()
+    data = [float(v).hex() for v in flat] if a.dtype.kind == "f" else flat
+    return {"dtype": str(a.dtype), "shape": list(a.shape), "data": data}
 
 
-def _load(path: Path, template):
-    with np.load(path, allow_pickle=False) as z:
-        state = json.loads(str(z["meta"]))
-        leaves = [jnp.asarray(z[f"leaf{i}"]) for i in range(int(z["n_leaves"]))]
+def _decode_leaf(d: dict):
+    dtype = np.dtype(d["dtype"])
+    data = [float.fromhex(v) for v in d["data"]] if dtype.kind == "f" else d["data"]
+    return jnp.asarray(np.array(data, dtype=dtype).reshape(d["shape"]))
+
+
+def save_checkpoint(path: Path, state: dict, opt_state):
+    """Runner ``state`` (JSON-ready dict) and the optimiser state's leaves to ``path``,
+    atomically (module doc, "Checkpoint")."""
+    leaves = [_encode_leaf(x) for x in jax.tree_util.tree_leaves(opt_state)]
+    write_json(path, {"state": state, "leaves": leaves}, indent=None, relative_paths=False)
+
+
+def load_checkpoint(path: Path, template):
+    """(state, optimiser state) from ``path``; ``template``: a pytree of the optimiser
+    state's structure."""
+    payload = read_json(path)
+    leaves = [_decode_leaf(d) for d in payload["leaves"]]
     treedef = jax.tree_util.tree_structure(template)
-    return state, jax.tree_util.tree_unflatten(treedef, leaves)
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(type(o))
+    return payload["state"], jax.tree_util.tree_unflatten(treedef, leaves)
 
 
 # ----------------------------------------------------------------------------- runner
 def _reason(aux) -> str:
-    from optimize.objectives import GAS_FRAC_MIN
-
     if not np.all(np.isfinite(aux["mbar"])):
         return "non-finite metrics (NaN/inf in the simulation)"
     if aux["gas_frac_min"] < GAS_FRAC_MIN:
@@ -164,7 +169,7 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
              grad_cost=1.0) -> dict:
     """Multi-start optimisation of ``problem``; returns a JSON-ready dict.
 
-    checkpoint: path of the .npz checkpoint (resumed from if it exists); interrupt_at:
+    checkpoint: path of the JSON checkpoint (resumed from if it exists); interrupt_at:
     raise Interrupted after the checkpoint written at that global iteration count.
     grad_cost: forward-evaluation equivalents of one value_and_grad (measure_grad_cost).
     """
@@ -183,7 +188,7 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
     opt_state = opt.init(jnp.asarray(starts[0]))
     prev_state = opt_state
     if ckpt is not None and ckpt.exists():
-        st, (opt_state, prev_state) = _load(ckpt, (opt_state, opt_state))
+        st, (opt_state, prev_state) = load_checkpoint(ckpt, (opt_state, opt_state))
         progress(f"resumed from {ckpt} at start {st['start']}, iteration {st['it']}")
     t0 = time.time()
     n_sim = problem.sims_per_eval
@@ -263,7 +268,7 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
             if stop is not None:
                 break
             if ckpt is not None and st["global_it"] % cfg.checkpoint_every == 0:
-                _save(ckpt, st, (opt_state, prev_state))
+                save_checkpoint(ckpt, st, (opt_state, prev_state))
                 if interrupt_at is not None and st["global_it"] >= interrupt_at:
                     raise Interrupted(f"interrupted after iteration {st['global_it']}")
         msg = f"[start {st['start']}] stop at iteration {st['it'] - 1}: " + \
@@ -281,7 +286,7 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
             opt_state = opt.init(jnp.asarray(st["u"]))
             prev_state = opt_state
         if ckpt is not None:
-            _save(ckpt, st, (opt_state, prev_state))
+            save_checkpoint(ckpt, st, (opt_state, prev_state))
     if not st["finished"]:
         raise RuntimeError("no valid design was evaluated: " + "; ".join(st["messages"]))
     best = min(st["finished"], key=lambda e: e["J"])

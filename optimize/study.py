@@ -1,45 +1,54 @@
-"""Studies: a TOML file -> Problem(s), optimiser, baselines, comparisons, results.
+"""Studies: a TOML file -> Problem(s), optimiser, gradient-free comparisons, results.
 
 Kinds (``kind`` key):
-* ``optimise``: one Problem; gradient runner (multi-start), grid sweep and Nelder-Mead on
-  the same objective and seeds, simulations to come within 1 % of the best objective,
-  gradient vs central finite differences at the baseline and at the optimum, objective
-  slices through the optimum; optional ``[gradient_quality]`` (variance vs seeds).
+* ``optimise``: one Problem; gradient runner (multi-start), the gradient-free grid sweep
+  and Nelder-Mead (optimize/gradient_free.py) on the same objective and seeds,
+  simulations to come within 1 % of the best objective, gradient vs central finite
+  differences at the baseline and at the optimum, objective slices through the optimum;
+  optional ``[gradient_quality]`` (variance vs seeds).
 * ``d_sweep``: seed-001 vehicle, tube diameter only, one gradient optimisation per speed and
-  metric, against the seed-001 sweep (trackjax.studies.seed001.evaluate) on the same roads,
+  metric, against the seed-001 sweep (trackjax.papers.seed001.evaluate) on the same roads,
   in the same run; the gradient optimum must lie within one grid step of the sweep minimum.
 * ``comfort_limit``: an ``optimise`` study followed by a speed scan of a comfort metric for
   the baseline and the optimum: the highest speed at which it stays <= ``limit``.
 
 TOML layout: ``name``, ``title``, ``kind``, ``model`` ("quarter_car" | "inplane");
-``[base]`` (preset, strut), ``[sim]`` (SimConfig), ``[[conditions]]`` (road_class,
-speed_kmh, weight), ``[[variables]]`` (Variable), ``[objective]`` (terms, constraints,
-penalty), ``[optimiser]`` (OptConfig), ``[baselines]`` (grid = points per variable,
-nelder_mead = max evaluations), ``[slices]`` (n), plus ``[d_sweep]`` / ``[comfort_limit]``.
+``[base]`` (preset, strut (quarter car), overrides = {parameter path: value} written with
+trackjax.replace, e.g. per-station arrays), ``[sim]`` (SimConfig), ``[[conditions]]``
+(road_class, speed_kmh, weight), ``[[variables]]`` (Variable: name, path, lo, hi, init,
+transform, unit, scale; optimize/design.py), ``[objective]`` (terms, constraints, penalty),
+``[optimiser]`` (OptConfig), ``[baselines]`` (grid = points per variable, nelder_mead = max
+evaluations), ``[slices]`` (n), plus ``[d_sweep]`` / ``[comfort_limit]``.
+
+Results are made JSON-ready by trackjax.json_ready (no NaN is ever written).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import platform
 import time
+import tomllib
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
-import tomllib
 
-from optimize import baselines
+from optimize import gradient_free
 from optimize.design import Design, variables_from_table
-from optimize.objectives import Condition, Problem, SimConfig
+from optimize.objectives import MODELS, RUNS, Condition, Problem, SimConfig
 from optimize.run import OptConfig, measure_grad_cost, optimise
+from trackjax import inplane_preset, quarter_car_preset, replace
 
 STUDY_DIR = Path(__file__).resolve().parent / "studies"
 KINDS = ("optimise", "d_sweep", "comfort_limit")
 _KEYS = {"name", "title", "kind", "model", "base", "sim", "conditions", "variables",
          "objective", "optimiser", "baselines", "slices", "d_sweep", "comfort_limit",
          "gradient_quality"}
+_BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides"},
+              "inplane": {"preset", "overrides"}}
 
 
 def load_study(path) -> dict:
@@ -55,8 +64,12 @@ def load_study(path) -> dict:
         raise ValueError(f"{p}: unknown keys {sorted(unknown)}; allowed: {sorted(_KEYS)}")
     if st.get("kind") not in KINDS:
         raise ValueError(f"{p}: kind = {st.get('kind')!r}; allowed: {', '.join(KINDS)}")
-    if st.get("model") not in ("quarter_car", "inplane"):
-        raise ValueError(f"{p}: model = {st.get('model')!r}; allowed: quarter_car, inplane")
+    if st.get("model") not in MODELS:
+        raise ValueError(f"{p}: model = {st.get('model')!r}; allowed: {', '.join(MODELS)}")
+    unknown = set(st.get("base", {})) - _BASE_KEYS[st["model"]]
+    if unknown:
+        raise ValueError(f"{p}: unknown [base] keys {sorted(unknown)}; allowed: "
+                         f"{sorted(_BASE_KEYS[st['model']])}")
     st["_path"] = str(p)
     return st
 
@@ -73,19 +86,21 @@ def reduce_study(st: dict, factor: str) -> dict:
 
 
 def base_params(st):
+    """The study's base parameter pytree: ``[base]`` preset, then its ``overrides``
+    ({parameter path: value}, trackjax.replace; a list becomes an array leaf)."""
     b = st.get("base", {})
     if st["model"] == "quarter_car":
-        from trackjax.vehicles.quarter_car import quarter_car_preset
-
-        return quarter_car_preset(b.get("preset", "seed003_truck"),
+        base = quarter_car_preset(b.get("preset", "seed003_truck"),
                                   strut=b.get("strut", "model2"))
-    from trackjax.vehicles.inplane import inplane_preset
-
-    return inplane_preset(b.get("preset", "han2017_vehicle"))
+    else:
+        base = inplane_preset(b.get("preset", "han2017_vehicle"))
+    overrides = {k: jnp.asarray(v, dtype=jnp.result_type(float)) if isinstance(v, list) else v
+                 for k, v in b.get("overrides", {}).items()}
+    return replace(base, overrides) if overrides else base
 
 
 def build_problem(st, conditions=None, terms=None, variables=None, base=None, inputs=None):
-    design = Design(variables or variables_from_table(st["variables"]), st["model"])
+    design = Design(variables or variables_from_table(st["variables"]))
     conds = conditions or [Condition(**c) for c in st["conditions"]]
     ob = st.get("objective", {})
     return Problem(st["model"], base if base is not None else base_params(st), design, conds,
@@ -118,14 +133,14 @@ def finite_difference_check(problem, u, h=1e-4) -> dict:
 
 def slices(problem, x_opt, n, progress=print) -> dict:
     design = problem.design
-    axes = baselines.grid_axes(design, n)
+    axes = gradient_free.grid_axes(design, n)
     out = {}
     for i, v in enumerate(design.variables):
         js = []
         for xi in axes[i]:
             x = np.array(x_opt, dtype=float)
             x[i] = xi
-            j, aux = problem.value_aux(baselines._u_of_x_clipped(design, x))
+            j, aux = problem.value_aux(gradient_free.u_of_x_clipped(design, x))
             js.append(j if aux["valid"] else None)
         out[v.name] = {"x": axes[i].tolist(), "J": js}
     progress(f"slices: {n} points per variable through the optimum")
@@ -146,13 +161,14 @@ def comparison(problem, grad_res, grid_res, nm_res, tol=0.01) -> dict:
     n_first = len([h for h in grad_res["history"] if h["start"] == 0])
     del n_first
     out = {"J_best": j_best, "target": target, "tol": tol,
-           "gradient_all_starts": baselines.sims_to_within(first, target, n)}
+           "gradient_all_starts": gradient_free.sims_to_within(first, target, n)}
     # the first start alone (from the baseline design, as Nelder-Mead)
     k = _evals_of_first_start(grad_res)
-    out["gradient_first_start"] = baselines.sims_to_within(grad_res["evals"][:k], target, n)
-    out["grid"] = baselines.sims_to_within(grid_res["evals"], target, n, whole=True) \
+    out["gradient_first_start"] = gradient_free.sims_to_within(grad_res["evals"][:k], target, n)
+    out["grid"] = gradient_free.sims_to_within(grid_res["evals"], target, n, whole=True) \
         if grid_res else None
-    out["nelder_mead"] = baselines.sims_to_within(nm_res["evals"], target, n) if nm_res else None
+    out["nelder_mead"] = gradient_free.sims_to_within(nm_res["evals"], target, n) \
+        if nm_res else None
     g = out["gradient_all_starts"]
     for key in ("grid", "nelder_mead"):
         out[f"ratio_{key}"] = (out[key] / g) if (g and out[key]) else None
@@ -179,23 +195,17 @@ def gradient_quality(problem, seeds=(1, 2, 4, 8), progress=print) -> dict:
     Uses one Problem with max(seeds) * n_sets road seeds (n_sets = 4 disjoint sets at the
     largest S); the gradient of the S-seed objective (terms only, no penalty) on each
     disjoint set of S seeds; std over sets / |mean| per component."""
-    import jax
-    import jax.numpy as jnp
-
-    from optimize.objectives import _inplane_run, _qc_run
-
     s_max = max(seeds)
     n_sets = 4
     st = dataclasses.replace(problem.sim, n_seeds=s_max * n_sets)
     pb = Problem(problem.model, problem.base, problem.design, problem.conditions, st,
                  problem.terms, {}, 0.0)
-    run = _qc_run if pb.model == "quarter_car" else _inplane_run
     alpha = np.asarray(pb.data["alpha"])
     w = np.asarray(pb.data["cond_w"])
     kk, ss = len(pb.conditions), st.n_seeds
     # per-run weight row: w_k alpha_j / ref_kj, one row per (condition, seed) instance
     rows = np.repeat(w[:, None] * alpha[None, :] / np.asarray(pb.data["ref"]), ss, axis=0)
-    design, base, sim, names = pb.design, pb.base, pb.sim, pb.names
+    design, base, sim, names, run = pb.design, pb.base, pb.sim, pb.names, RUNS[pb.model]
 
     def single(u, uu, row):
         m = run(design.apply(base, design.x_of_u(u)), uu, sim)
@@ -234,14 +244,14 @@ def run_optimise(st, out: Path, progress=print, resume=True, problem=None) -> di
              f"{cost['value_and_grad_s']:.3f} s -> a gradient evaluation counts as "
              f"{cost['grad_cost']:.2f} forward evaluations")
     out.mkdir(parents=True, exist_ok=True)
-    ck = out / "checkpoint.npz"
+    ck = out / "checkpoint.json"
     if not resume and ck.exists():
         ck.unlink()
     res = optimise(pb, _opt_cfg(st), checkpoint=ck, progress=progress,
                    grad_cost=cost["grad_cost"])
     bl = st.get("baselines", {})
-    grid = baselines.grid_search(pb, int(bl["grid"]), progress) if bl.get("grid") else None
-    nm = baselines.nelder_mead(pb, int(bl["nelder_mead"]), progress=progress) \
+    grid = gradient_free.grid_search(pb, int(bl["grid"]), progress) if bl.get("grid") else None
+    nm = gradient_free.nelder_mead(pb, int(bl["nelder_mead"]), progress=progress) \
         if bl.get("nelder_mead") else None
     u0 = design.u0()
     u_opt = np.asarray(res["best"]["u"])
@@ -330,7 +340,7 @@ def _highest_below(speeds, vals, limit):
 
 
 def run_d_sweep(st, out: Path, progress=print, resume=True) -> dict:
-    from trackjax.studies import seed001
+    from trackjax.papers import seed001
 
     t0 = time.time()
     ds = st["d_sweep"]
@@ -344,7 +354,7 @@ def run_d_sweep(st, out: Path, progress=print, resume=True) -> dict:
     cfg = pb0.seed001_config(diameters_mm=tuple(diam), batch=int(ds.get("batch", 16)))
     pts = [seed001.nominal_point(f"iso:{road}", v, d_mm=d) for v in speeds for d in diam]
     progress(f"{st['name']}: seed-001 sweep, {len(pts)} points x {cfg.n_seeds} seeds "
-             "(trackjax.studies.seed001.evaluate, same roads as the optimiser)")
+             "(trackjax.papers.seed001.evaluate, same roads as the optimiser)")
     ts = time.time()
     sweep = seed001.evaluate(pts, cfg, progress)
     sweep_s = time.time() - ts
@@ -365,7 +375,7 @@ def run_d_sweep(st, out: Path, progress=print, resume=True) -> dict:
             mean = np.nanmean(mean, axis=1)
             i = int(np.nanargmin(mean))
             x_v, ci, interior, sig = seed001.optimum(x, seeds, ok)
-            ck = out / f"checkpoint_{metric}_{v:g}.npz"
+            ck = out / f"checkpoint_{metric}_{v:g}.json"
             out.mkdir(parents=True, exist_ok=True)
             if not resume and ck.exists():
                 ck.unlink()
@@ -388,7 +398,7 @@ def run_d_sweep(st, out: Path, progress=print, resume=True) -> dict:
                 "grid_step_mm": float(step), "within_one_step": bool(abs(d_opt - x[i]) <= step),
                 "iterations": len(res["history"]), "sims_gradient": res["sims_total"],
                 "sims_grid": len(x) * cfg.n_seeds,
-                "sims_gradient_to_1pct": baselines.sims_to_within(
+                "sims_gradient_to_1pct": gradient_free.sims_to_within(
                     res["evals"], 1.01 * target_j / j_base, pb.sims_per_eval),
                 "consistency_vs_sweep_at_6mm": consistency, "messages": res["messages"],
                 "history": res["history"]})
@@ -411,17 +421,3 @@ def run_study(st, out, progress=print, resume=True) -> dict:
         return run_comfort_limit(st, out, progress, resume)
     return run_d_sweep(st, out, progress, resume)
 
-
-def finite(obj):
-    """JSON-ready copy: NaN / inf -> None, numpy -> python (no NaN is ever written)."""
-    if isinstance(obj, dict):
-        return {str(k): finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return finite(obj.tolist())
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer, np.bool_)):
-        return obj.item()
-    return obj

@@ -179,11 +179,10 @@ def main(argv=None):
     if a.reuse:
         rows = json.loads((out / "closing_the_loop.json").read_text())
     else:
-        from trackjax._paths import portable
+        from trackjax import write_json
 
         rows = run_dyno(data, out, a.starts, a.smooth_hz)
-        (out / "closing_the_loop.json").write_text(portable(json.dumps(rows, indent=1,
-                                                                allow_nan=False)))
+        write_json(out / "closing_the_loop.json", rows, indent=1)
     half_md = None
     if not a.skip_half_car and not a.reuse and (data / "half_car_rig").is_dir():
         script = REPO / "scripts" / "half_car_drop_report.py"

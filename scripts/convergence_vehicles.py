@@ -28,7 +28,7 @@ PLATFORM_METRICS = ("acc_peak", "acc_rms_after_hit", "pitch_rate_peak_deg_s",
 
 
 def tracked(n_seeds: int, duration: float, speed_kmh: float) -> dict:
-    from trackjax.studies import seed001
+    from trackjax.papers import seed001
 
     rows = {}
     for dt_ms in DTS_MS:
@@ -48,7 +48,7 @@ def tracked(n_seeds: int, duration: float, speed_kmh: float) -> dict:
 
 
 def platform() -> dict:
-    from trackjax.studies import seed002
+    from trackjax.papers import seed002
 
     base = seed002.Config()
     out = {}

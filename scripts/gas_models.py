@@ -37,8 +37,8 @@ def main(argv=None) -> int:
 
     from trackjax import replace
     from trackjax.hydraulics.realgas import compressibility
+    from trackjax.papers import seed001
     from trackjax.simulate import simulate
-    from trackjax.studies import seed001
     from trackjax.vehicles.inplane import InplaneModel, inplane_preset
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

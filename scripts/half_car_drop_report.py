@@ -39,10 +39,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from trackjax._paths import portable  # noqa: E402
+from trackjax import json_ready, write_json  # noqa: E402
 from trackjax.identify import drop as D  # noqa: E402
 from trackjax.identify.data import load_half_car_drop  # noqa: E402
-from trackjax.identify.fit import _clean  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MASS_UNITS = {"kg": 100.0, "lb": 100 * 0.45359237, "g": 0.1}  # readings of "mass100" [kg]
@@ -499,8 +498,7 @@ def main(argv=None):
             rec = load_half_car_drop(a.data / r["file"])
             r["facts"] = data_facts(rec, D.drop_data(rec))
             r["artefact_lag_s"] = artefact_lag(rec, r["loop"]["onset_s"])
-        (a.out / "half_car_rig.json").write_text(portable(json.dumps(_clean(js), indent=1,
-                                                                     allow_nan=False)))
+        write_json(a.out / "half_car_rig.json", js, indent=1)
         (a.out / "half_car_rig.md").write_text(markdown(js["files"], js["added_mass"],
                                                         js["wall_s"]))
         return 0
@@ -517,7 +515,7 @@ def main(argv=None):
     recs = {f.name: load_half_car_drop(f) for f in files}
     datas = {k: D.drop_data(r) for k, r in recs.items()}
     mass = decide_added_mass(datas, {k: r.meta for k, r in recs.items()})
-    print(json.dumps(_clean(mass), indent=1))
+    print(json.dumps(json_ready(mass), indent=1))
     results = []
     for f in files:
         m = mass["files"].get(f.name, {}).get("added_mass_kg", 0.0)
@@ -529,8 +527,7 @@ def main(argv=None):
     out = {"generated_by": "scripts/half_car_drop_report.py", "wall_s": wall,
            "machine": f"{platform.machine()} {platform.processor()}", "python": sys.version,
            "jax": jax.__version__, "added_mass": mass, "files": results}
-    (a.out / "half_car_rig.json").write_text(
-        portable(json.dumps(_clean(out), indent=1, allow_nan=False)))
+    write_json(a.out / "half_car_rig.json", out, indent=1)
     (a.out / "half_car_rig.md").write_text(markdown(results, mass, wall))
     print(f"wrote {a.out / 'half_car_rig.md'} and .json in {wall:.0f} s")
     return 0

@@ -18,7 +18,7 @@ CELLS = [
     "3.8 km/h. `docs/seed002.md` has the full study (`trackjax reproduce seed002`).",
     "import os\nimport numpy as np\nimport jax\njax.config.update('jax_enable_x64', True)\n"
     "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
-    "from trackjax.studies import seed002\n"
+    "from trackjax.papers import seed002\n"
     "from trackjax.vehicles.platform import PLATFORM_CONFIGS, platform_preset\n"
     "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
     "cfg = seed002.small_config() if SMALL else seed002.Config()\n"

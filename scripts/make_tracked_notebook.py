@@ -3,7 +3,7 @@
     python scripts/make_tracked_notebook.py
 
 The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduced size;
-every simulation goes through one compiled program (trackjax.studies.seed001.evaluate).
+every simulation goes through one compiled program (trackjax.papers.seed001.evaluate).
 """
 
 
@@ -18,7 +18,7 @@ CELLS = [
     "`docs/seed001.md` has the full study (`trackjax reproduce seed001`).",
     "import os\nimport numpy as np\nimport jax\njax.config.update('jax_enable_x64', True)\n"
     "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
-    "from trackjax.studies import seed001\n"
+    "from trackjax.papers import seed001\n"
     "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
     "cfg = seed001.small_config() if SMALL else seed001.Config(n_seeds=16, batch=32)\n"
     "DIAMETERS = (4.0, 6.0, 12.0) if SMALL else (4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 15.0)\n"

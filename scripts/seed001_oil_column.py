@@ -1,7 +1,7 @@
 """Seed-001 tube-diameter sweep with and without the oil column: docs/seed001_oil_column.md.
 
 The d-sweep of seed 001 sec. 4.1 (Figs. 8-10) on ISO 8608 class E (the study's full class,
-trackjax/studies/seed001.py docstring), run by the study's own code (``seed001.evaluate``:
+trackjax/papers/seed001.py docstring), run by the study's own code (``seed001.evaluate``:
 same roads, metrics, worst-wheel rule, divergence rule) for three unit models of the
 ``han2017_vehicle`` preset:
 
@@ -32,10 +32,10 @@ from pathlib import Path
 
 import jax
 
-from trackjax import replace
-from trackjax.studies import seed001 as S
+from trackjax import replace, use_all_cores
+from trackjax.papers import seed001 as S
 
-N_DEV = S.use_all_cores()  # before any computation starts the backend
+N_DEV = use_all_cores()  # before any computation starts the backend
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
@@ -200,7 +200,7 @@ def markdown(res) -> str:
         f"{res['machine']}). Class {cfg['full_class']} roads, {cfg['n_seeds']} seeds per point "
         f"(common random numbers across d and models), {cfg['duration']:g} s per run "
         f"(first {cfg['settle']:g} s discarded), RK4 at dt = {cfg['dt'] * 1e3:g} ms; metrics "
-        "and worst-wheel rule of `trackjax/studies/seed001.py` (D, F, S, W = RMS track-wheel "
+        "and worst-wheel rule of `trackjax/papers/seed001.py` (D, F, S, W = RMS track-wheel "
         "gap, dynamic wheel force, dynamic stroke, span jump). Reduced size: the full study "
         "(docs/seed001.md) uses 32 seeds x 8 s and is not re-run here.", "",
         "Unit models (trackjax/hydraulics/strut.py `HPSUnit`):", "",

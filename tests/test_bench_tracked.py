@@ -16,9 +16,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import baselines_tracked as bt  # noqa: E402
 
-from trackjax.hydraulics.strut import PAPER_AS_WRITTEN  # noqa: E402
-from trackjax.road import RoadInput  # noqa: E402
-from trackjax.vehicles.inplane import InplaneModel, InplaneState, inplane_preset  # noqa: E402
+from trackjax import (  # noqa: E402
+    PAPER_AS_WRITTEN,
+    InplaneModel,
+    InplaneState,
+    RoadInput,
+    inplane_preset,
+    simulate,
+)
 
 MODES = {"default": {}, "paper": PAPER_AS_WRITTEN}
 RTOL = 1e-12  # float64: same formulas and smoothing, so rounding-level agreement
@@ -53,7 +58,7 @@ def _random_cases(c, static, k=3):
 
 def _state(y, c):
     """Flat baseline state -> InplaneState (unit states by the mode's flags)."""
-    z, vz, th, vth, w, vw, su, sv, *hyd = bt._unpack(np.asarray(y))
+    z, vz, th, vth, w, vw, su, sv, *hyd = bt.unpack_state(np.asarray(y))
     names = ("oil_dvol", "tube_flow") * c.flags[0] + ("gas_temp",) * c.flags[2]
     return InplaneState(z, vz, th, vth, jnp.asarray(w), jnp.asarray(vw), su, sv,
                         **{k: jnp.asarray(v) for k, v in zip(names, hyd, strict=True)})
@@ -66,7 +71,7 @@ def test_state_layout_matches_trackjax(setup):
     y = bt.static_state(c, prep.static)
     leaves = jax.tree_util.tree_leaves(_state(y, c))
     assert sum(np.size(v) for v in leaves) == c.n_state
-    np.testing.assert_array_equal(bt._pack(bt._unpack(y)), y)
+    np.testing.assert_array_equal(bt.pack_state(bt.unpack_state(y)), y)
 
 
 def test_vector_field_and_outputs_match_trackjax(setup):
@@ -79,13 +84,13 @@ def test_vector_field_and_outputs_match_trackjax(setup):
         ref = np.concatenate([np.ravel(v) for v in jax.tree_util.tree_leaves(dy)])
         assert ref.size == c.n_state
         scale = np.maximum(np.abs(ref), 1e-6)
-        got = bt._pack(bt.vector_field_np(c, bt._unpack(y), q, qd))
+        got = bt.pack_state(bt.vector_field_np(c, bt.unpack_state(y), q, qd))
         dev["numpy"] = max(dev["numpy"], float(np.max(np.abs(got - ref) / scale)))
         if have_numba:
             got_nb = bt.numba_rhs(c, y, q, qd)
             dev["numba"] = max(dev["numba"], float(np.max(np.abs(got_nb - ref) / scale)))
         out = model.outputs(prep, _state(y, c), u)
-        gap, fdyn, jump = bt.outputs_np(c, bt._unpack(y), q, qd)
+        gap, fdyn, jump = bt.outputs_np(c, bt.unpack_state(y), q, qd)
         np.testing.assert_allclose(gap, out["gap"], rtol=RTOL, atol=1e-15)
         np.testing.assert_allclose(fdyn, out["wheel_force_dyn"], rtol=RTOL, atol=1e-8)
         np.testing.assert_allclose(jump, out["span_jump"], rtol=RTOL, atol=1e-15)
@@ -99,17 +104,15 @@ def test_numpy_batched_equals_single(setup):
     ys = np.stack([y for y, _, _ in cases], axis=1)  # (S, K)
     qs = np.stack([q for _, q, _ in cases], axis=1)  # (6, K)
     qds = np.stack([qd for _, _, qd in cases], axis=1)
-    batched = bt._pack(bt.vector_field_np(c, bt._unpack(ys), qs, qds))
+    batched = bt.pack_state(bt.vector_field_np(c, bt.unpack_state(ys), qs, qds))
     for i, (y, q, qd) in enumerate(cases):
-        single = bt._pack(bt.vector_field_np(c, bt._unpack(y), q, qd))
+        single = bt.pack_state(bt.vector_field_np(c, bt.unpack_state(y), q, qd))
         np.testing.assert_allclose(batched[:, i], single, rtol=1e-14, atol=0)
 
 
 def test_rk4_baselines_agree_with_trackjax_simulate(setup):
     """numpy and numba RK4 from trackjax's initial state vs trackjax simulate (0.05 s)."""
     mode, model, prep, c = setup
-    from trackjax import simulate
-
     dt, n = 1e-3, 50
     rng = np.random.default_rng(3)
     q = np.cumsum(rng.normal(size=(2 * n + 1, 6)) * 2e-4, axis=0)
@@ -126,3 +129,20 @@ def test_rk4_baselines_agree_with_trackjax_simulate(setup):
     if importlib.util.find_spec("numba") is not None:
         _, y_nb = bt.metric_numba_rk4(q[None], qd[None], flat0[None], dt, 5, 0, c)
         assert np.max(np.abs(y_nb[:, 0] - ref) / np.maximum(yscale, np.abs(ref))) < 1e-9
+
+
+def test_layout_carry_leaves_counted_from_the_model(setup):
+    """The harness' state-layout table counts the carry leaves from the model: wheel arrays
+    = 8 + one (6,) leaf per unit state, scalar leaves = the flat state length, one vector
+    = 1 leaf; each relaid model is a trackjax.Model."""
+    mode, model, _, c = setup
+    from workloads.tracked import TRACKED_LAYOUTS, layout_model, tracked_workload
+
+    import trackjax as tj
+
+    wl = tracked_workload(duration=0.2, settle=0.05, unit=mode)
+    leaves = {lay: wl.carry_leaves(lay) for lay in wl.layouts}
+    n_unit_states = (c.n_state - bt.N_STATE) // 6
+    assert leaves == {"wheel arrays": 8 + n_unit_states, "scalar leaves": c.n_state,
+                      "one vector": 1}
+    assert all(isinstance(layout_model(model, lay), tj.Model) for lay in TRACKED_LAYOUTS)

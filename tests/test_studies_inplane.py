@@ -1,4 +1,5 @@
-"""The in-plane studies (seed 001, seed 000, half-car validation) and their notebook, tiny size.
+"""The in-plane reproductions (seed 001, seed 000, half-car validation: computed by
+trackjax.papers, written by trackjax.reproduce) and their notebook, tiny size.
 
 Compile time dominates: each study compiles one program (one jit(vmap) for all its runs).
 The notebook runs the seed-001 small configuration, the same program as
@@ -17,8 +18,10 @@ import pytest
 from nbclient import NotebookClient
 
 from tests.conftest import SHARED_DATA
-from trackjax.studies import halfcar_validation, seed000, seed001, seed001_claims
-from trackjax.studies.cli_hooks import add_subcommands
+from trackjax.papers import halfcar_validation, seed000, seed001, seed001_claims
+from trackjax.reproduce import halfcar_validation as halfcar_report
+from trackjax.reproduce import seed000 as seed000_report
+from trackjax.reproduce import seed001 as seed001_report
 
 NB = Path(__file__).resolve().parents[1] / "notebooks" / "tracked_vehicle.ipynb"
 
@@ -75,7 +78,7 @@ def test_seed001_small(seed001_small, tmp_path):
     p = seed001.inplane_preset(seed001.PRESET)
     weight = float((p.sprung_mass + 12 * p.unsprung_mass) * p.gravity)
     assert 2 * sum(res["static_wheel_load_N"]) == pytest.approx(weight, rel=1e-9)
-    md_path, claims_path, kin_path = seed001.write(res, tmp_path)
+    md_path, claims_path, kin_path = seed001_report.write(res, tmp_path)
     assert "| -14 |" in kin_path.read_text()  # the static arm angle row of the table
     claims = claims_path.read_text()
     for c in seed001_claims.CLAIMS:
@@ -85,7 +88,7 @@ def test_seed001_small(seed001_small, tmp_path):
         assert verdict_row["full"][1] in ("reproduced", "partly", "not reproduced", "not run")
     assert "Class scan" in md_path.read_text()
     assert len(list((tmp_path / "figures" / "seed001").glob("*.png"))) == 10
-    again = seed001.load_results(tmp_path / "seed001_results.json")
+    again = seed001_report.load_results(tmp_path / "seed001_results.json")
     assert [r["full"] for r in seed001_claims.claims_table(again)] == [
         r["full"] for r in seed001_claims.claims_table(res)]
 
@@ -99,7 +102,7 @@ def test_seed000_small(tmp_path, compile_cache):
     assert {"bounce", "pitch"} <= kinds
     bounce = next(m for m in res["modes"] if m["kind"] == "bounce")
     assert 0.5 < bounce["f_hz"] < 3.0  # a heavy tracked vehicle on gas springs
-    text = seed000.write(res, tmp_path).read_text()
+    text = seed000_report.write(res, tmp_path).read_text()
     assert "qualitative" in text and "Findings" in text
 
 
@@ -119,26 +122,12 @@ def test_halfcar_validation_one_file(shared_data, tmp_path, compile_cache):
     bounce = case["modal_measured"]["bounce"]
     assert 1.0 < bounce["f_hz"] < 2.0  # README rig: ~1.45 Hz
     assert abs(case["modes_fitted"]["bounce"]["f_hz"] - bounce["f_hz"]) < 0.2
-    text = halfcar_validation.write(res, tmp_path).read_text()
+    text = halfcar_report.write(res, tmp_path).read_text()
     assert name.removesuffix(".lvm") in text and "NRMSE" in text
 
 
 def test_halfcar_skips_without_data(tmp_path):
     assert halfcar_validation.run(data_dir=tmp_path / "absent") is None
-
-
-def test_cli_hooks_reject_bad_options():
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="trackjax")
-    rep = ap.add_subparsers(dest="command").add_parser("reproduce")
-    add_subcommands(rep.add_subparsers(dest="study", required=True))
-    args = ap.parse_args(["reproduce", "seed001", "--seeds", "8", "--duration", "4"])
-    assert args.seeds == 8 and args.duration == 4.0
-    for bad in (["--seeds", "1"], ["--duration", "-2"], ["--dt", "x"]):
-        with pytest.raises(SystemExit) as exc:
-            ap.parse_args(["reproduce", "seed001", *bad])
-        assert exc.value.code == 2
 
 
 def test_tracked_vehicle_notebook(seed001_small, compile_cache):

@@ -7,7 +7,7 @@ scripts, optimize/, benchmarks/ and notebooks use only these. docs/architecture.
 describes the data flow and where each kind of change goes.
 """
 
-from trackjax._io import json_ready, read_json, write_json
+from trackjax._io import json_ready, read_json, write_json, write_text
 from trackjax._struct import get_path, leaf_paths, params_dataclass, replace, static_field
 from trackjax.batch import many, seed_mesh, shard_seeds, simulate_many, use_all_cores
 from trackjax.hydraulics.realgas import compressibility
@@ -79,7 +79,7 @@ __all__ = [
     "params_dataclass", "static_field", "replace", "get_path", "leaf_paths",
     "Model", "Strut", "Unit", "Suspension", "Rig",
     # I/O
-    "json_ready", "write_json", "read_json", "available_presets", "load_preset",
+    "json_ready", "write_json", "write_text", "read_json", "available_presets", "load_preset",
     "load_profile",
     # hydraulics
     "Seed003Strut", "ConsistentStrut", "HPSUnit", "HPSState", "GAS_MODELS",

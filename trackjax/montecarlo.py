@@ -5,18 +5,20 @@ default, or the spectral synthesis of seed 001 eq. 8) on nodes every ``road_dx``
 trackjax.road.ROAD_DX = 0.05 m), seen through the tyre's contact patch
 (``params.tire_contact_length``, trackjax.road E8/E9) -> one simulation -> scalar
 metrics. ``jax.vmap`` over the keys gives the whole batch in one compiled call. The road
-does not depend on ``dt`` (``road_grid="half_step"`` is the former dt-dependent road,
-kept for comparison; it warns with trackjax.road.StepDependentRoadWarning).
+does not depend on ``dt`` (``road_grid="half_step"`` samples it at v dt / 2, a road that
+does depend on dt, for comparison; it warns with trackjax.road.StepDependentRoadWarning).
 Common random numbers: the same ``seed`` gives the same roads for every parameter set,
 so paired differences (Model 2 vs Model 1, design A vs B) have low variance.
 
-Metrics per seed (after discarding ``settle`` seconds of start-up transient):
-``dlc`` (seed 003 eq. 18), ``body_acc_rms``, ``body_acc_wk_rms`` (ISO 2631-1 Wk),
-``absorbed_power`` [W] (vertical, Lee-Pradko), ``stroke_rms`` (about the static
-stroke), ``tire_force_min`` [N] (negative only with ``tire_lift_off = False``: seed 003's
-linear tyre pulls, where a real wheel leaves the road) and ``lift_off_fraction`` [-],
-the fraction of the samples with a tyre load below ``LIFT_OFF_LOAD`` = 1 % of the static
-load (the unilateral tyre's smoothed force never reaches exactly zero).
+Metrics per seed (``MONTE_CARLO_METRICS``, after discarding ``settle`` seconds of
+start-up transient; the kernel trackjax.metrics.vehicles.quarter_car_metrics, whose
+docstring has the equations): ``dlc`` (seed 003 eq. 18), ``body_acc_rms``,
+``body_acc_wk_rms`` (ISO 2631-1 Wk), ``absorbed_power`` [W] (vertical, Lee-Pradko),
+``stroke_rms`` (about the static stroke), ``tire_force_min`` [N] (negative only with
+``tire_lift_off = False``: seed 003's linear tyre pulls, where a real wheel leaves the
+road) and ``lift_off_fraction`` [-], the fraction of the samples with a tyre load below
+``trackjax.metrics.vehicles.LIFT_OFF_LOAD`` = 1 % of the static load (the unilateral tyre's
+smoothed force never reaches exactly zero).
 
 Summaries: mean and the 95 % confidence interval of the mean (mean +- t_{0.975, n-1}
 s/sqrt(n), Student t), and the 2.5-97.5 % spread of the seeds.
@@ -31,17 +33,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from trackjax._validate import check_choice, check_positive
-from trackjax.metrics import absorbed_power, dlc, rms, wk_weighted_rms
+from trackjax.metrics.vehicles import QUARTER_CAR_OUTPUTS, quarter_car_metrics
 from trackjax.road import ROAD_DX, ROAD_GRIDS, ROAD_METHODS, RoadInput, quarter_car_road
 from trackjax.simulate import simulate
 from trackjax.stepsize import check_step
 from trackjax.vehicles.quarter_car import QuarterCar
 
-__all__ = ["quarter_car_road_metrics", "quarter_car_monte_carlo", "summarize", "ROAD_METHODS"]
+__all__ = ["quarter_car_road_metrics", "quarter_car_monte_carlo", "summarize", "ROAD_METHODS",
+           "MONTE_CARLO_METRICS"]
 
 _MODEL = QuarterCar()
-LIFT_OFF_LOAD = 0.01
-"""Tyre load, as a fraction of the static load, below which a sample counts as off the road."""
+MONTE_CARLO_METRICS = ("dlc", "body_acc_rms", "body_acc_wk_rms", "absorbed_power", "stroke_rms",
+                       "tire_force_min", "lift_off_fraction")
 
 
 def _check_run(speed, duration, dt, settle):
@@ -85,21 +88,10 @@ def _road_metrics(params, key, road_class, speed, duration, dt, settle, road_met
     road = quarter_car_road(key, road_class, speed, duration, dt, dx=road_dx,
                             contact_length=contact_length, method=road_method, grid=road_grid,
                             tire_damping=tire_damping)
-    out = simulate(_MODEL, params, road, dt,
-                   outputs=("tire_force", "body_acc", "stroke_dyn"),
+    out = simulate(_MODEL, params, road, dt, outputs=QUARTER_CAR_OUTPUTS,
                    checkpoint_chunk=checkpoint_chunk, dtype=dtype).out
-    k0 = int(round(settle / dt))
-    acc = out["body_acc"][k0:]
-    static = params.static_load()
-    return {
-        "dlc": dlc(out["tire_force"][k0:], params.static_load()),
-        "body_acc_rms": rms(acc),
-        "body_acc_wk_rms": wk_weighted_rms(acc, dt),
-        "absorbed_power": absorbed_power(acc, dt),
-        "stroke_rms": rms(out["stroke_dyn"][k0:]),
-        "tire_force_min": jnp.min(out["tire_force"][k0:]),
-        "lift_off_fraction": jnp.mean(out["tire_force"][k0:] < LIFT_OFF_LOAD * static),
-    }
+    m = quarter_car_metrics(params, out, dt, settle)
+    return {k: m[k] for k in MONTE_CARLO_METRICS}
 
 
 def quarter_car_monte_carlo(params, road_class: str = "C", speed: float = 40 / 3.6,
@@ -109,7 +101,7 @@ def quarter_car_monte_carlo(params, road_class: str = "C", speed: float = 40 / 3
     """Metrics for ``n_seeds`` random roads in one ``jit(vmap)`` call: dict of (n_seeds,) arrays.
 
     Seed i's road is the same for every ``dt`` and every parameter set (common random
-    numbers); ``road_dx`` [m] is its node spacing, ``road_grid`` "fixed" or the legacy
+    numbers); ``road_dx`` [m] is its node spacing, ``road_grid`` "fixed" or the dt-dependent
     "half_step" (trackjax.road.quarter_car_road). ``params`` must be concrete.
     """
     _check_run(speed, duration, dt, settle)

@@ -1,4 +1,5 @@
-"""Baselines on the same objective and road seeds: the papers' grid sweep and Nelder-Mead.
+"""Gradient-free optimisers on the same objective and road seeds as the gradient runner:
+the papers' grid sweep and Nelder-Mead.
 
 Both use forward evaluations only (1 simulation-equivalent per run). The grid is the
 seeds' method (one value per grid point, the minimum read off): n points per variable,
@@ -20,7 +21,7 @@ import time
 import numpy as np
 import scipy.optimize
 
-__all__ = ["grid_search", "nelder_mead", "sims_to_within", "grid_axes"]
+__all__ = ["grid_search", "nelder_mead", "sims_to_within", "grid_axes", "u_of_x_clipped"]
 
 
 def grid_axes(design, n: int) -> list[np.ndarray]:
@@ -33,7 +34,9 @@ def grid_axes(design, n: int) -> list[np.ndarray]:
     return out
 
 
-def _u_of_x_clipped(design, x):
+def u_of_x_clipped(design, x):
+    """u of a design x, with sigmoid(u) clipped to [1e-12, 1 - 1e-12] so that a point on
+    a bound (a grid end) maps to a finite u."""
     u = []
     for v, xi in zip(design.variables, x, strict=True):
         if v.transform == "log":
@@ -52,7 +55,7 @@ def grid_search(problem, n: int, progress=print) -> dict:
     t0 = time.time()
     pts, js, trace = [], [], []
     for x in itertools.product(*axes):
-        u = _u_of_x_clipped(design, np.array(x))
+        u = u_of_x_clipped(design, np.array(x))
         j, aux = problem.value_aux(u)
         pts.append(list(x))
         js.append(j if aux["valid"] else None)

@@ -1,9 +1,9 @@
 """Seed 001 claims (sections 4 and 5) evaluated on the Monte Carlo results of
-:func:`trackjax.studies.seed001.run`: sweep curves with 95 % bands, trends, interior
+:func:`trackjax.papers.seed001.run`: sweep curves with 95 % bands, trends, interior
 optima (parabolic vertex in log d with a bootstrap interval over seeds), knees and
 criterion crossings, and the verdict per claim ("reproduced / partly / not reproduced",
 each with the reason). The rules are stated in the claims table's header
-(:func:`trackjax.studies.seed001_report.claims_markdown`).
+(:func:`trackjax.reproduce.seed001.claims_markdown`).
 """
 
 from __future__ import annotations
@@ -13,10 +13,11 @@ from typing import NamedTuple
 import numpy as np
 
 from trackjax.metrics import DESIGN_STROKE_M, GROUSER_HEIGHT_M
-from trackjax.studies.seed001 import METRICS, NOMINAL, _half, optimum, trend
+from trackjax.papers.seed001 import METRICS, NOMINAL, half_width, optimum, trend
 
 
-def _match(a, b):
+def matches(a, b) -> bool:
+    """Two sweep coordinates are the same point (to 1e-9)."""
     return abs(float(a) - float(b)) < 1e-9
 
 
@@ -29,9 +30,9 @@ def curve(res, road, sweep, speed, metric):
         if p["road"] != road:
             continue
         others = {k: v for k, v in NOMINAL.items() if k != sweep}
-        if sweep != "speed_kmh" and not _match(p["speed_kmh"], speed):
+        if sweep != "speed_kmh" and not matches(p["speed_kmh"], speed):
             continue
-        if all(_match(p[k], v) for k, v in others.items()):
+        if all(matches(p[k], v) for k, v in others.items()):
             rows.append((p[sweep], r))
     rows.sort(key=lambda t: t[0])
     if not rows:
@@ -158,7 +159,8 @@ def curve_has(res, road, sweep, v):
     return c is not None and len(c[0]) >= 2
 
 
-def _speeds(res, road, sweep):
+def sweep_speeds(res, road, sweep):
+    """Sorted speeds [km/h] at which ``sweep`` has at least two points on ``road``."""
     return sorted({r["point"]["speed_kmh"] for r in res["points"] if r["point"]["road"] == road
                    and curve_has(res, road, sweep, r["point"]["speed_kmh"])})
 
@@ -174,7 +176,7 @@ def _verdict(flags):
 
 def _opt_claim(res, road, key):
     metric = "D_rms" if "_D" in key else "F_rms"
-    speeds = _speeds(res, road, "d_mm")
+    speeds = sweep_speeds(res, road, "d_mm")
     opts = {v: optimum(*curve(res, road, "d_mm", v, metric)[0:1],
                        *curve(res, road, "d_mm", v, metric)[4:6]) for v in speeds}
     if not key.endswith("speed"):
@@ -195,7 +197,7 @@ def _opt_claim(res, road, key):
 
 def _slopes_claim(res, road, metric):
     flags, parts = [], []
-    for v in _speeds(res, road, "d_mm"):
+    for v in sweep_speeds(res, road, "d_mm"):
         x, m, *_ = curve(res, road, "d_mm", v, metric)
         i = int(np.argmin(m))
         if i in (0, len(x) - 1):
@@ -211,9 +213,9 @@ def _slopes_claim(res, road, metric):
 
 def _knee_claim(res, road, metric, knee):
     flags, parts = [], []
-    for v in _speeds(res, road, "p0_mpa"):
+    for v in sweep_speeds(res, road, "p0_mpa"):
         x, m, lo, hi, *_ = curve(res, road, "p0_mpa", v, metric)
-        h = _half(lo, hi, m)
+        h = half_width(lo, hi)
         y = lambda p, x=x, m=m: float(np.interp(p, x, m))  # noqa: E731
         low = (y(x[0]) - y(knee)) / (knee - x[0])
         high = (y(knee) - y(NOMINAL["p0_mpa"])) / (NOMINAL["p0_mpa"] - knee)
@@ -249,7 +251,7 @@ def evaluate_claim(res, road, key):
         return _opt_claim(res, road, key)
     if key.startswith("left_steeper"):
         return _slopes_claim(res, road, "D_rms" if key.endswith("D") else "F_rms")
-    speeds = _speeds(res, road, "d_mm")
+    speeds = sweep_speeds(res, road, "d_mm")
     if key == "F_speed_effect":
         rng = [np.ptp(curve(res, road, "d_mm", v, "F_rms")[1]) for v in speeds]
         txt = ", ".join(f"{v:g}: {r / 1e3:.3g}" for v, r in zip(speeds, rng, strict=True))
@@ -271,11 +273,11 @@ def evaluate_claim(res, road, key):
                 "mm"), "reproduced" if worse.any() else "not reproduced"
     if key == "S_rises_d_v":
         curves = {v: curve(res, road, "d_mm", v, s_metric) for v in speeds}
-        t_d = [trend(c[1], _half(c[2], c[3], c[1])) for c in curves.values()]
+        t_d = [trend(c[1], half_width(c[2], c[3])) for c in curves.values()]
         t_v = []
         for k in range(len(curves[speeds[0]][0])):
             m = np.array([curves[v][1][k] for v in speeds])
-            h = np.array([_half(curves[v][2], curves[v][3], curves[v][1])[k] for v in speeds])
+            h = np.array([half_width(curves[v][2], curves[v][3])[k] for v in speeds])
             t_v.append(trend(m, h) if len(speeds) > 1 else "rising")
         by_d = ", ".join(f"{v:g} km/h {t}" for v, t in zip(speeds, t_d, strict=True))
         return (f"vs d: {by_d}; vs speed: rising at {sum(t == 'rising' for t in t_v)}/"
@@ -289,7 +291,7 @@ def evaluate_claim(res, road, key):
             "reproduced" if c and 8.0 <= c <= 12.5 else "partly" if c else "not reproduced")
     if key in ("D_knee_2MPa", "S_knee_1p5MPa"):
         return _knee_claim(res, road, *(("D_rms", 2.0) if key[0] == "D" else (s_metric, 1.5)))
-    p_speeds = _speeds(res, road, "p0_mpa")
+    p_speeds = sweep_speeds(res, road, "p0_mpa")
     if key == "D_cross_2MPa":
         return _cross_p0_claim(res, road, "D_rms", GROUSER_HEIGHT_M / 3, 2.0, p_speeds)
     if key == "S_cross_1p5MPa":
@@ -299,15 +301,15 @@ def evaluate_claim(res, road, key):
         ts = {}
         for v in p_speeds:
             _, m, lo, hi, *_ = curve(res, road, "p0_mpa", v, metric)
-            ts[v] = trend(m, _half(lo, hi, m))
+            ts[v] = trend(m, half_width(lo, hi))
         return (", ".join(f"{v:g} km/h: {t} with p0" for v, t in ts.items()),
                 _verdict(t == want for t in ts.values()))
     if key in ("W_rises_low_pT", "FD_rises_low_pT"):
         metric = "W_rms" if key[0] == "W" else "F_D"
         parts, flags = [], []
-        for v in _speeds(res, road, "pt_mpa"):
+        for v in sweep_speeds(res, road, "pt_mpa"):
             x, m, lo, hi, *_ = curve(res, road, "pt_mpa", v, metric)
-            t = trend(m, _half(lo, hi, m))
+            t = trend(m, half_width(lo, hi))
             flags.append(t == "falling")
             parts.append(f"{v:g} km/h: {_fmt(m[0], metric)} at {x[0]:g} MPa -> "
                          f"{_fmt(m[-1], metric)} at {x[-1]:g} MPa {METRICS[metric][2]} ({t} "
@@ -330,5 +332,3 @@ def claims_table(res) -> list[dict]:
         rows.append(row)
     return rows
 
-
-# ----------------------------------------------------------------------------- report

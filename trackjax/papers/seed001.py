@@ -15,7 +15,7 @@ compiled program: one
 ``jit(vmap)`` over a flat batch of (point, seed) instances, each with its own parameters
 and road input, split over the CPU devices (one per core) when more than one is present.
 
-Road (item 1 of the issue). Seed 001 prints "G class road" (sec. 2.2 (3), eq. 8 = ISO
+Road. Seed 001 prints "G class road" (sec. 2.2 (3), eq. 8 = ISO
 8608's PSD; the Chinese GB/T 7031 classes are ISO's A-H, same Gd(n0)). Class G is
 Gd(n0) = 65536e-6 m^3, RMS elevation ~0.24 m over 0.011-16 cycles/m: a 28.5 t vehicle at
 47 km/h on it spends most of the time with its wheels in the air. We run G as printed on a
@@ -46,13 +46,15 @@ A seed is "diverged" when a metric is not finite or the hull peak acceleration e
 1000 m/s^2 (explicit RK4 at 1 ms is then outside its stability region: this happens on
 class G, where wheels land on the bump stops at speed); diverged seeds are counted and
 left out of the summary.
+
+This module computes; ``trackjax reproduce seed001`` (trackjax/reproduce/seed001.py) writes
+docs/seed001.md, the claims table (trackjax/papers/seed001_claims.py) and the figures.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import math
 import os
 import platform
@@ -65,6 +67,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trackjax._struct import replace
+from trackjax.batch import seed_mesh, shard_seeds, use_all_cores
 from trackjax.metrics import absorbed_power, wk_weighted_rms
 from trackjax.montecarlo import summarize
 from trackjax.road import ISO8608_GQ0, RoadInput, load_profile, profile_spectral
@@ -292,24 +295,6 @@ def _kernel(base, theta, u, k0, dt, save_every):
     return jax.vmap(lambda th, uu: _one(base, th, uu, k0, dt, save_every))(theta, u)
 
 
-def use_all_cores() -> int:
-    """One CPU device per core if JAX's backend is not started yet; the device count."""
-    try:
-        jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
-    except RuntimeError:
-        pass  # backend already initialised (tests, notebooks): keep its devices
-    return len(jax.devices())
-
-
-def _sharded(tree):
-    devs = jax.devices()
-    lead = jax.tree_util.tree_leaves(tree)[0].shape[0]
-    if len(devs) < 2 or lead % len(devs):
-        return jax.device_put(tree)
-    mesh = jax.sharding.Mesh(np.array(devs), ("b",))
-    return jax.device_put(tree, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("b")))
-
-
 def per_seed(m: dict) -> dict:
     """Per-seed scalar metrics (worst wheel) from the kernel's per-wheel arrays (numpy)."""
     load = m["static_load"]
@@ -345,6 +330,7 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
     jobs = [(i, j) for i in range(len(points)) for j in range(s)]  # (point, seed)
     profiles, inputs = {}, {}
     raw = [None] * len(points)
+    mesh = seed_mesh()
     t0 = time.time()
     for b0 in range(0, len(jobs), cfg.batch):
         chunk = jobs[b0:b0 + cfg.batch]
@@ -366,8 +352,8 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
         qd = np.stack([inputs[(points[i].road, points[i].speed_kmh)].qdot[j]
                        for i, j in chunk_full])
         u = type(next(iter(inputs.values())))(q, qd)
-        met, ser = _kernel(base, _sharded(jnp.asarray(theta)), _sharded(u), k0, cfg.dt,
-                           cfg.save_every)
+        (theta, u), _ = shard_seeds((theta, u), mesh)
+        met, ser = _kernel(base, theta, u, k0, cfg.dt, cfg.save_every)
         met = {k: np.asarray(v) for k, v in met.items()}
         ser = {k: np.asarray(v) for k, v in ser.items()} if keep_series else None
         for row, (i, j) in enumerate(chunk):
@@ -480,9 +466,9 @@ def static_vs_p0(base, p0_mpa) -> list[dict]:
     return out
 
 
-# ----------------------------------------------------------------------------- selection
 # ---------------------------------------------------- statistics of sweep curves
-def _half(lo, hi, mean):
+def half_width(lo, hi):
+    """Half-widths of the intervals [lo, hi]; 0 where an interval is missing (NaN)."""
     h = 0.5 * (np.asarray(hi) - np.asarray(lo))
     return np.where(np.isfinite(h), h, 0.0)
 
@@ -535,54 +521,3 @@ def optimum(x, seeds, ok, n_boot=300, rng_seed=0):
     se = d_end.std(axis=1, ddof=1) / math.sqrt(max(s.shape[1], 2))
     significant = bool(0 < i < len(x) - 1 and np.all(d_end.mean(axis=1) > 2.0 * se))
     return x_opt, (float(lo), float(hi)), bool(0 < i < len(x) - 1), significant
-
-
-def _rounded(obj):
-    """JSON-ready copy with floats rounded to 6 significant digits (NaN/inf -> None)."""
-    if isinstance(obj, dict):
-        return {str(k): _rounded(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_rounded(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(f"{obj:.6g}") if math.isfinite(obj) else None
-    if isinstance(obj, (np.integer, np.bool_)):
-        return obj.item()
-    return obj
-
-
-def load_results(path) -> dict:
-    """The dict of :func:`run` back from docs/seed001_results.json (for re-writing docs)."""
-    res = json.loads(Path(path).read_text())
-    for r in res["points"]:
-        r["seeds"] = {k: np.array([np.nan if x is None else x for x in v], dtype=float)
-                      for k, v in r["seeds"].items()}
-        r["ok"] = np.asarray(r["ok"], dtype=bool)
-        for s in r["summary"].values():
-            if s.get("mean") is None:
-                s["mean"] = math.nan
-    return res
-
-
-def write(res, outdir) -> tuple[Path, ...]:
-    """docs/seed001.md, docs/seed001_claims.md, docs/seed001_results.json and
-    docs/figures/seed001/*.png."""
-    from trackjax.studies.seed001_claims import claims_table
-    from trackjax.studies.seed001_report import (
-        claims_markdown,
-        figures,
-        kinematics_markdown,
-        markdown,
-    )
-
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    rows = claims_table(res)
-    res = res | {"claims": [{k: v for k, v in r.items()} for r in rows]}
-    (outdir / "seed001_results.json").write_text(json.dumps(_rounded(res), default=float))
-    figs = figures(res, outdir / "figures" / "seed001")
-    md = markdown(res) + "\n## Figures\n\n" + "\n".join(
-        f"![{p.stem}](figures/seed001/{p.name})" for p in figs) + "\n"
-    (outdir / "seed001.md").write_text(md)
-    (outdir / "seed001_claims.md").write_text(claims_markdown(res, rows))
-    (outdir / "seed001_kinematics.md").write_text(kinematics_markdown())
-    return outdir / "seed001.md", outdir / "seed001_claims.md", outdir / "seed001_kinematics.md"

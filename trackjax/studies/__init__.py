@@ -1,1 +1,0 @@
-"""Reproduction studies of the seed papers (each runnable from the CLI)."""
