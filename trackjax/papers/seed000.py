@@ -42,7 +42,8 @@ from jax.flatten_util import ravel_pytree
 from trackjax._struct import replace
 from trackjax.batch import seed_mesh, shard_seeds, use_all_cores
 from trackjax.metrics import absorbed_power, wk_weighted_rms
-from trackjax.papers.seed001 import DIVERGED_ACC, LIFT_GAP_M, static_vs_p0
+from trackjax.metrics.vehicles import DIVERGED_ACC, LIFT_GAP_M
+from trackjax.papers.seed001 import static_vs_p0
 from trackjax.road import RoadInput, sinusoid_profile
 from trackjax.simulate import simulate
 from trackjax.stepsize import check_step

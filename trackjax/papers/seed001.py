@@ -68,7 +68,12 @@ import numpy as np
 
 from trackjax._struct import replace
 from trackjax.batch import seed_mesh, shard_seeds, use_all_cores
-from trackjax.metrics import absorbed_power, wk_weighted_rms
+from trackjax.metrics.vehicles import (
+    DIVERGED_ACC,
+    ENGAGE_LENGTH_M,
+    TRACKED_OUTPUTS,
+    tracked_metrics,
+)
 from trackjax.montecarlo import summarize
 from trackjax.road import ISO8608_GQ0, RoadInput, load_profile, profile_spectral
 from trackjax.simulate import simulate
@@ -76,14 +81,10 @@ from trackjax.stepsize import check_step
 from trackjax.vehicles import kinematics as kin
 from trackjax.vehicles.inplane import InplaneModel, inplane_inputs, inplane_preset
 
-ENGAGE_LENGTH_M = 0.05  # track-sprocket effective engagement length [m] (our choice, docstring)
-LIFT_GAP_M = 1e-3  # gap counted as "wheel lifted off" [m]
-DIVERGED_ACC = 1000.0  # hull peak acceleration beyond which a run is called diverged [m/s^2]
 NOMINAL = {"d_mm": 6.0, "p0_mpa": 6.8, "pt_mpa": 6.2}  # seed 001 Table 3
 PRESET = "han2017_vehicle"
 MEASURED = {"sorel": "sorel_iri_profile_1.txt", "belgian_block": "belgian_block_centreline.csv"}
-OUTPUTS = ("gap", "wheel_force_dyn", "stroke", "stroke_dyn", "span_jump", "tension", "hull_acc",
-           "driver_acc", "road")
+OUTPUTS = TRACKED_OUTPUTS + ("road",)
 SERIES = ("gap", "wheel_force_dyn", "stroke_dyn", "span_jump", "tension_dyn", "hull_acc",
           "road")
 MODEL = InplaneModel()
@@ -246,7 +247,7 @@ def road_inputs(params, profiles, cfg: Config, speed_kmh: float):
 
 
 # ----------------------------------------------------------------------------- kernel
-def _one(base, theta, u, k0, dt, save_every):
+def _one(base, theta, u, settle, dt, save_every):
     """Metrics of one run (theta = (d [m], p0 [Pa], p_T [Pa])) and its saved series."""
     p = replace(base, {
         "suspension.unit.tube_diameter": theta[0],
@@ -255,23 +256,7 @@ def _one(base, theta, u, k0, dt, save_every):
     })
     load = MODEL.prepare(p).static.wheel_load
     o = simulate(MODEL, p, u, dt, outputs=OUTPUTS, save_every=save_every).out
-    h = dt * save_every
-
-    def rms(x):
-        return jnp.sqrt(jnp.mean(x[k0:] ** 2, axis=0))
-
-    tension = o["tension"][k0:]
-    metrics = {
-        "gap_rms": rms(o["gap"]), "force_rms": rms(o["wheel_force_dyn"]),
-        "stroke_rms": rms(o["stroke_dyn"]), "stroke_abs_rms": rms(o["stroke"]),
-        "W_rms": rms(o["span_jump"]),
-        "F_D": jnp.sqrt(jnp.mean((tension - jnp.mean(tension)) ** 2)),
-        "hull_acc_rms": rms(o["hull_acc"]),
-        "driver_wk_rms": wk_weighted_rms(o["driver_acc"], h, k0),
-        "driver_ap": absorbed_power(o["driver_acc"], h, k0),
-        "lift": jnp.mean(o["gap"][k0:] > LIFT_GAP_M, axis=0),
-        "peak_acc": jnp.max(jnp.abs(o["hull_acc"])), "static_load": load,
-    }
+    metrics = tracked_metrics(o, load, dt * save_every, settle) | {"static_load": load}
     series = {k: o[k] for k in SERIES if k in o}
     series["tension_dyn"] = o["tension"] - o["tension"][0]
     series["road"] = o["road"][:, 0]
@@ -290,25 +275,16 @@ def check_designs(base, points, dt):
         check_step(MODEL, p, RoadInput(q=flat, qdot=flat), dt)
 
 
-@functools.partial(jax.jit, static_argnames=("k0", "dt", "save_every"))
-def _kernel(base, theta, u, k0, dt, save_every):
-    return jax.vmap(lambda th, uu: _one(base, th, uu, k0, dt, save_every))(theta, u)
+@functools.partial(jax.jit, static_argnames=("settle", "dt", "save_every"))
+def _kernel(base, theta, u, settle, dt, save_every):
+    return jax.vmap(lambda th, uu: _one(base, th, uu, settle, dt, save_every))(theta, u)
 
 
 def per_seed(m: dict) -> dict:
     """Per-seed scalar metrics (worst wheel) from the kernel's per-wheel arrays (numpy)."""
-    load = m["static_load"]
-    ratio = m["force_rms"] / (load / 3.0)
-    worst = np.argmax(ratio, axis=-1)
-    out = {
-        "D_rms": m["gap_rms"].max(axis=-1), "D_rms_front": m["gap_rms"][..., 0],
-        "F_rms": np.take_along_axis(m["force_rms"], worst[..., None], -1)[..., 0],
-        "F_ratio": ratio.max(axis=-1), "S_rms": m["stroke_rms"].max(axis=-1),
-        "S_abs_rms": m["stroke_abs_rms"].max(axis=-1),
-        "W_rms": m["W_rms"], "F_D": m["F_D"], "hull_acc_rms": m["hull_acc_rms"],
-        "driver_wk_rms": m["driver_wk_rms"], "driver_ap": m["driver_ap"],
-        "lift_fraction": m["lift"].max(axis=-1),
-    }
+    out = {k: m[k] for k in ("D_rms", "D_rms_front", "F_rms", "F_ratio", "S_rms", "S_abs_rms",
+                             "W_rms", "F_D", "hull_acc_rms", "driver_wk_rms", "driver_ap",
+                             "lift_fraction")}
     ok = np.all([np.isfinite(v) for v in out.values()], axis=0) & (m["peak_acc"] < DIVERGED_ACC)
     return out | {"ok": ok}
 
@@ -324,7 +300,6 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
     base = params if params is not None else inplane_preset(PRESET)
     check_designs(base, points, cfg.dt)
     n_steps = int(round(cfg.duration / cfg.dt))
-    k0 = int(round(cfg.settle / (cfg.dt * cfg.save_every)))
     length = road_length(cfg, base)
     s = cfg.n_seeds
     jobs = [(i, j) for i in range(len(points)) for j in range(s)]  # (point, seed)
@@ -353,7 +328,7 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
                        for i, j in chunk_full])
         u = type(next(iter(inputs.values())))(q, qd)
         (theta, u), _ = shard_seeds((theta, u), mesh)
-        met, ser = _kernel(base, theta, u, k0, cfg.dt, cfg.save_every)
+        met, ser = _kernel(base, theta, u, cfg.settle, cfg.dt, cfg.save_every)
         met = {k: np.asarray(v) for k, v in met.items()}
         ser = {k: np.asarray(v) for k, v in ser.items()} if keep_series else None
         for row, (i, j) in enumerate(chunk):
