@@ -1,4 +1,4 @@
-"""trackjax.batch.simulate_many: chunked and sharded batches equal one vmap (issue 7 item 4)."""
+"""trackjax.batch.simulate_many: chunked and sharded batches equal one vmap."""
 
 import os
 import subprocess

@@ -76,11 +76,25 @@ def test_wk_weighted_rms_of_sinusoid(freq):
     assert float(m.rms(aw)) == pytest.approx(expected, rel=1e-3)
 
 
+def _wk_annex_a(f):
+    """ISO 2631-1:1997 Annex A, Table A.2: Wk = H_h H_l H_t H_s at s = j 2 pi f, written
+    out here from the standard (independent of trackjax.metrics.comfort)."""
+    s, w = 2j * np.pi * f, lambda fi: 2 * np.pi * fi
+    q = 1 / np.sqrt(2)
+    h_h = s**2 / (s**2 + w(0.4) * s / q + w(0.4) ** 2)
+    h_l = w(100.0) ** 2 / (s**2 + w(100.0) * s / q + w(100.0) ** 2)
+    h_t = (1 + s / w(12.5)) / (1 + s / (0.63 * w(12.5)) + (s / w(12.5)) ** 2)
+    h_s = ((w(2.37) / w(3.35)) ** 2 * (1 + s / (0.91 * w(2.37)) + (s / w(2.37)) ** 2)
+           / (1 + s / (0.91 * w(3.35)) + (s / w(3.35)) ** 2))
+    return h_h * h_l * h_t * h_s
+
+
 def test_wk_filter_phase_matches_complex_response():
     freq, n = 4.0, 4000
     acc = _sine(freq, 1.0, n, phase=0.0)
     aw = np.asarray(m.wk_filter(acc, DT))
-    h = complex(m.comfort._wk_complex(freq))
+    h = complex(_wk_annex_a(freq))
+    assert abs(h) == pytest.approx(float(m.wk_weighting(freq)), rel=1e-12)
     t = np.arange(n) * DT
     np.testing.assert_allclose(aw, abs(h) * np.sin(2 * np.pi * freq * t + np.angle(h)), atol=1e-9)
 

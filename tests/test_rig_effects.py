@@ -27,6 +27,7 @@ from trackjax.identify.rig import (
     temperature_ramp,
 )
 from trackjax.presets import load_preset
+from trackjax.protocols import Rig
 
 RIGS = {"HanUnitRig": HanUnitRig, "GasDamperRig": GasDamperRig, "QuarterCarRig": QuarterCarRig}
 OFFSET = {"HanUnitRig": 0.08, "GasDamperRig": 0.0, "QuarterCarRig": 0.0}
@@ -149,7 +150,7 @@ def test_quarter_car_base_matches_harmonic_response():
 
 def test_preset_matches_seed001_table3():
     unit = load_preset("han2017_unit")["unit"]
-    u = HPSUnit(**unit).validate()
+    u = HPSUnit(**unit)
     assert (u.area, u.tube_length, u.tube_diameter, u.p0, u.v0, u.n, u.rho, u.nu) == (
         4.4e-3, 1.2, 6.0e-3, 6.8e6, 0.85e-3, 1.3, 870.0, 1.0e-5)
     assert u.stroke_max == 0.17 < u.v0 / u.area < 0.20
@@ -392,6 +393,43 @@ def test_param_specs_and_registry():
     assert len(fx.available_effects(HanUnitRig(), _data("HanUnitRig"))) == 9
     m = HanUnitRig(fit_offset=True).with_effect("leakage").with_effect("seal_friction")
     assert m.effects == ("seal_friction", "leakage") and m.fit_offset
+
+
+def test_every_rig_satisfies_the_rig_protocol():
+    """Each rig class of trackjax.identify (rig.py, drop.py) is a trackjax.protocols.Rig
+    (runtime_checkable: the methods exist); a class missing one is not."""
+    from trackjax.identify import rig as rig_module
+    from trackjax.identify.drop import HalfCarDropRig
+
+    classes = [getattr(rig_module, n) for n in rig_module.__all__ if n.endswith("Rig")]
+    assert set(classes) == set(RIGS.values())
+    for cls in [*classes, HalfCarDropRig]:
+        rig = cls()
+        assert isinstance(rig, Rig), cls
+        assert isinstance(rig.with_effect("seal_friction"), Rig)
+        assert "seal_friction" in rig.with_effect("seal_friction").effects
+    d = _data("HanUnitRig")
+    assert HAN.param_spec(d) == HAN.param_spec() and HAN.initial_theta(d) == HAN.initial_theta()
+    HAN.check_data(d)
+
+    class NoCheckData:  # every Rig method but check_data
+        effects = ()
+
+        def param_spec(self, data=None):
+            return {}
+
+        def initial_theta(self, data=None):
+            return {}
+
+        def predict(self, theta, data):
+            return jnp.zeros(1)
+
+        def with_effect(self, name):
+            return self
+
+    assert not isinstance(NoCheckData(), Rig)
+    NoCheckData.check_data = lambda self, data: None
+    assert isinstance(NoCheckData(), Rig)
 
 
 def test_bad_inputs_raise_value_errors_naming_the_field(tmp_path):

@@ -500,8 +500,8 @@ def test_fixed_road_does_not_depend_on_dt():
     linear-interpolation bound of the 1 ms samples: a piecewise-linear function with a
     kink of slope jump J inside an interval of length h deviates from the chord by at
     most h J/4 (h = v dt/2 = 5.1 mm < dx: at most one node per interval; 37 km/h, so
-    that the nodes do not fall on the 1 ms grid). The legacy half-step grid, for
-    contrast, is a different road at each dt."""
+    that the nodes do not fall on the 1 ms grid). The half-step grid, for contrast, is a
+    different road at each dt."""
     speed, dur, key = 37 / 3.6, 3.0, jax.random.key(12)
     a = road.quarter_car_road(key, "C", speed, dur, 1e-3, contact_length=_LC)
     b = road.quarter_car_road(key, "C", speed, dur, 5e-4, contact_length=_LC)
@@ -527,16 +527,16 @@ def test_fixed_road_does_not_depend_on_dt():
     assert float(jnp.max(jnp.abs(la.q - lb.q[::2]))) > 1e-3  # not the same road
 
 
-def test_half_step_grid_is_the_old_road_bit_for_bit():
-    """grid="half_step" = the former quarter-car road (dx = v dt/2, no filter), computed
-    here with the old formula; it warns when the tyre is damped (or unknown), not when
+def test_half_step_grid_is_the_unfiltered_half_step_road_bit_for_bit():
+    """grid="half_step" = E3/E4 at dx = v dt/2 fed by wheel_inputs, no E8 (composed here
+    from the profile generators); it warns when the tyre is damped (or unknown), not when
     c_t = 0."""
     speed, dur, dt = 40 / 3.6, 2.0, 1e-3
     keys = jax.random.split(jax.random.key(4), 3)
     dx = 0.5 * speed * dt
     n = int(round(dur / dt))
 
-    def old(k, method):
+    def direct(k, method):
         if method == "filtered_noise":
             z = road.profile_filtered_noise(k, "C", speed, speed * dur + dx, dx)
         else:
@@ -549,7 +549,7 @@ def test_half_step_grid_is_the_old_road_bit_for_bit():
                 new = road.quarter_car_road(k, "C", speed, dur, dt, contact_length=_LC,
                                             method=method, grid="half_step",
                                             tire_damping=2100.0)
-            ref = old(k, method)
+            ref = direct(k, method)
             np.testing.assert_array_equal(new.q, ref.q)
             np.testing.assert_array_equal(new.qdot, ref.qdot)
     with warnings.catch_warnings():
@@ -559,9 +559,9 @@ def test_half_step_grid_is_the_old_road_bit_for_bit():
         road.quarter_car_road(keys[0], "C", speed, dur, dt, contact_length=_LC)
 
 
-def test_half_step_monte_carlo_reproduces_the_old_numbers():
-    """quarter_car_monte_carlo(road_grid="half_step") = the old quarter_car_road_metrics
-    (old road formula + simulate + metrics, jit(vmap) over the same keys), bit for bit."""
+def test_half_step_monte_carlo_equals_its_composition():
+    """quarter_car_monte_carlo(road_grid="half_step") = the half-step road (composed as in
+    the test above) + simulate + the metrics, jit(vmap) over the same keys, bit for bit."""
     from trackjax.metrics import absorbed_power, dlc, rms, wk_weighted_rms
     from trackjax.montecarlo import quarter_car_monte_carlo
     from trackjax.simulate import simulate
@@ -570,7 +570,7 @@ def test_half_step_monte_carlo_reproduces_the_old_numbers():
     p = quarter_car_preset("seed003_truck", strut="model1")
     speed, dur, dt, settle = 40 / 3.6, 3.0, 1e-3, 1.0
 
-    def old_metrics(params, key):
+    def composed(params, key):
         n = int(round(dur / dt))
         dx = 0.5 * speed * dt
         z = road.profile_filtered_noise(key, "C", speed, speed * dur + dx, dx)
@@ -585,11 +585,11 @@ def test_half_step_monte_carlo_reproduces_the_old_numbers():
                 "tire_force_min": jnp.min(out["tire_force"][k0:])}
 
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
-    ref = jax.jit(jax.vmap(old_metrics, in_axes=(None, 0)))(p, keys)
+    ref = jax.jit(jax.vmap(composed, in_axes=(None, 0)))(p, keys)
     with pytest.warns(road.StepDependentRoadWarning):
         new = quarter_car_monte_carlo(p, "C", speed, 3, duration=dur, dt=dt, settle=settle,
                                       road_grid="half_step")
-    assert set(new) == set(ref) | {"lift_off_fraction"}  # the one metric added since
+    assert set(new) == set(ref) | {"lift_off_fraction"}  # the one metric not composed here
     for k in ref:
         np.testing.assert_array_equal(new[k], np.asarray(ref[k]), err_msg=k)
 
@@ -597,7 +597,7 @@ def test_half_step_monte_carlo_reproduces_the_old_numbers():
 @pytest.mark.slow
 def test_monte_carlo_converges_in_dt_on_the_fixed_road():
     """Model-1 strut, class C, 40 km/h, 4 seeds x 10 s: DLC and body-acceleration RMS at
-    dt = 0.5 and 0.25 ms agree within 1 % (same roads: the road no longer depends on dt;
+    dt = 0.5 and 0.25 ms agree within 1 % (same roads: the fixed-grid road does not depend on dt;
     what is left is RK4's own error on a road with kinks every dx/v = 4.5 ms; observed
     about 1e-5 for every metric)."""
     from trackjax.montecarlo import quarter_car_monte_carlo

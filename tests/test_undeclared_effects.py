@@ -1,7 +1,7 @@
 """Undeclared effects: data made by the simulator with exactly one effect on (or none),
 plus noise, handed as a bare native CSV file to ``trackjax calibrate``. The loop must name
 the effect, bring the hold-out NRMSE within 1.5x the noise floor, and add nothing when
-there is no effect (issue 3 item 9).
+there is no effect.
 
 Excitation: 12 s multisine (seed 1, train segments), 4 s multisine (seed 2, validation),
 4 s logarithmic sweep (hold-out), so the hold-out excitation differs from the fitting one

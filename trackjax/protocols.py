@@ -100,16 +100,25 @@ class Suspension(Protocol):
 
 @runtime_checkable
 class Rig(Protocol):
-    """A test rig of trackjax.identify: a model of the measured channel with named
-    parameters. ``param_spec()`` -> {name: ParamSpec} (bounds, transform, neutral value
-    of each effect parameter), ``initial_theta()`` -> {name: value},
-    ``predict(theta, data)`` -> the predicted measured channel (the same shape as the
-    data's), ``with_effect(name)`` -> the rig with one more candidate effect,
-    ``check_data(data)`` raises ValueError on records the rig cannot fit."""
+    """A test rig of trackjax.identify: a model of the measured channel(s) with named
+    parameters and switchable candidate effects.
 
-    def param_spec(self) -> dict: ...
+    ``effects``: the candidate effects switched on (names, canonical order);
+    ``param_spec(data)`` -> {name: ParamSpec} (bounds, transform, start value of each base
+    and effect parameter); ``initial_theta(data)`` -> {name: start value}. ``data`` is the
+    record the rig is fitted to: a rig whose start values come from it (the drop rig:
+    release time, sensor zeros) reads it, the others accept and ignore it (and default
+    it to None). ``predict(theta, data)`` -> the predicted measured channel(s), a 1-D
+    array (pure jnp: jit/grad-safe); ``with_effect(name)`` -> the rig with one more
+    candidate effect; ``check_data(data)`` raises ValueError on records the rig cannot
+    fit."""
 
-    def initial_theta(self) -> dict: ...
+    @property
+    def effects(self) -> tuple[str, ...]: ...
+
+    def param_spec(self, data: PyTree) -> dict: ...
+
+    def initial_theta(self, data: PyTree) -> dict: ...
 
     def predict(self, theta: dict, data: PyTree) -> jax.Array: ...
 

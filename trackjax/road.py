@@ -107,7 +107,7 @@ Equations and sources
      the tyre damper sees has variance ``(2 pi n0)^2 Gq(n0) / (2 l_c)`` (from
      ``int_0^inf sinc^2(pi n l) dn = 1/(2 l)``), finite and independent of dx and dt,
      instead of ``(2 pi n0)^2 Gq(n0) / (2 dx)``: about dx/l_c = 1/10 of it at dx = 0.05 m,
-     1/86 of the old half-step grid at 40 km/h and dt = 1 ms. The moving average as a
+     1/86 of the half-step grid's (dx = v dt/2) at 40 km/h and dt = 1 ms. The moving average as a
      linear low-pass model of tyre enveloping: also Beres (1987, Int. J. Vehicle Design 8,
      485-503).
 
@@ -122,9 +122,9 @@ Equations and sources
      / 0.124 / 0.121 / 0.119 (standard error 0.003) at dx = 0.1 / 0.05 / 0.025 /
      0.0125 m, flat; with a point contact (l_c = 0) it grows, 0.129 / 0.137 / 0.142 /
      0.152, as the slope variance ~1/dx says it must. :func:`filtered_noise_stream`
-     builds the same road inside the time loop. The legacy grid ``grid="half_step"`` is
-     the former quarter-car road: E3/E4 at ``dx = v dt/2``, no E8, so the road itself
-     changes with dt (ambiguity 11).
+     builds the same road inside the time loop. The half-step grid ``grid="half_step"``
+     is E3/E4 at ``dx = v dt/2`` without E8, so the road itself changes with dt
+     (ambiguity 11).
 
 Ambiguities resolved
 --------------------
@@ -153,14 +153,14 @@ Ambiguities resolved
 10. :func:`repeat_profile` tiles the samples (period M*dx): a measured surface is not
     periodic, so every seam is a step of ``z[0] - z[-1]`` over one dx (6.5 mm for the
     shared Belgian-block scan). It adds content at ``1/(M dx)`` and its harmonics.
-11. The quarter-car roads used to be sampled at ``dx = v dt/2`` ("one sample per half
-    step: no interpolation error"). With E3 that makes the road's band limit 1/(2 dx)
-    = 1/(v dt) and its slope white up to it: the tyre damper's force ``c_t (qdot - z_a')``
-    then has a variance growing like 1/dt, and seed003_truck Model 2 on class C at 40 km/h
-    gave a mean DLC of 0.141 / 0.180 / 0.190 / 0.239 / 0.309 at dt = 4 / 2 / 1 / 0.5 /
-    0.25 ms. The road is now defined in space (dx, l_c) and only sampled in time; the old
-    grid stays available as ``grid="half_step"`` and warns
-    (:class:`StepDependentRoadWarning`) when it feeds a damped tyre.
+11. A road sampled at ``dx = v dt/2`` ("one sample per half step: no interpolation
+    error") has, with E3, the band limit 1/(2 dx) = 1/(v dt) and a slope white up to it:
+    the tyre damper's force ``c_t (qdot - z_a')`` then has a variance growing like 1/dt,
+    and seed003_truck Model 2 on class C at 40 km/h gives a mean DLC of 0.141 / 0.180 /
+    0.190 / 0.239 / 0.309 at dt = 4 / 2 / 1 / 0.5 / 0.25 ms. The road is therefore defined
+    in space (dx, l_c) and only sampled in time; the half-step sampling is available as
+    ``grid="half_step"`` and warns (:class:`StepDependentRoadWarning`) when it feeds a
+    damped tyre.
 """
 
 from __future__ import annotations
@@ -384,7 +384,7 @@ def quarter_car_road(key, road_class: str, speed, duration, dt, *, contact_lengt
       dx: road node spacing [m], > 0 (static; default :data:`ROAD_DX`).
       method: "filtered_noise" (seed 003 eq. 17, E2/E3) or "spectral" (E4).
       grid: "fixed" (nodes every dx, E8 filter, the same road for every dt) or
-        "half_step" (legacy: dx = v dt/2, no filter, ``dx`` and ``contact_length``
+        "half_step" (dx = v dt/2, no filter, ``dx`` and ``contact_length``
         unused; the road changes with dt, warns with :class:`StepDependentRoadWarning`
         unless ``tire_damping`` is 0).
       tire_damping: c_t [N s/m] of the tyre this road feeds, only for that warning
@@ -462,7 +462,7 @@ def _check_stream_args(n_steps, dt, half_steps_per_sample, contact_length):
                              "for the fixed spacing dx)")
         if contact_length != 0.0:
             raise ValueError(f"contact_length = {contact_length!r} m with "
-                             f"half_steps_per_sample = {m!r}; allowed: 0 (the legacy "
+                             f"half_steps_per_sample = {m!r}; allowed: 0 (the "
                              "half-step grid has no contact filter), or "
                              "half_steps_per_sample = None")
 
@@ -495,7 +495,7 @@ def filtered_noise_stream(key, road_class: str, speed, dt: float, n_steps: int,
     :func:`filtered_noise_stream_profile` (a different realisation from
     :func:`quarter_car_road`'s for the same key, with the same statistics).
 
-    ``half_steps_per_sample = m`` (an integer) instead selects the legacy half-step grid,
+    ``half_steps_per_sample = m`` (an integer) instead selects the half-step grid,
     dx = m v dt/2, without contact filter (``contact_length`` must be 0): that road
     changes with dt (module doc, ambiguity 11).
 
@@ -508,12 +508,12 @@ def filtered_noise_stream(key, road_class: str, speed, dt: float, n_steps: int,
     _check_stream_args(n_steps, dt, half_steps_per_sample, contact_length)
     dtype = jnp.result_type(float)
     if half_steps_per_sample is not None:
-        m, h, sigma, phi, gain = _legacy_constants(road_class, speed, dt, half_steps_per_sample,
+        m, h, sigma, phi, gain = _half_step_constants(road_class, speed, dt, half_steps_per_sample,
                                                    f0)
         state = {"key": key, "w": _stream_samples(key, sigma, phi, gain * sigma, 4),
                  "frac": jnp.zeros((), dtype), "phi": phi, "gain": gain * sigma,
                  "slope_rate": jnp.asarray(speed, dtype) / (2.0 * h), "m": jnp.asarray(m)}
-        return InputStream(state=state, advance=_legacy_advance, emit=_legacy_emit,
+        return InputStream(state=state, advance=_half_step_advance, emit=_half_step_emit,
                            n_steps=int(n_steps))
     check_positive("dx", dx, "m")
     _check_node_crossing(speed, dt, dx)
@@ -549,7 +549,7 @@ def _fixed_emit(g):
     return RoadInput(q=c[1] + f * (c[2] - c[1]), qdot=g["v"] * (slope_i + f * (slope_n - slope_i)))
 
 
-def _legacy_constants(road_class, speed, dt, half_steps_per_sample, f0):
+def _half_step_constants(road_class, speed, dt, half_steps_per_sample, f0):
     gq0 = iso8608_gq0(road_class)
     check_positive("speed", speed, "m/s")
     check_positive("f0", f0, "Hz")
@@ -560,7 +560,7 @@ def _legacy_constants(road_class, speed, dt, half_steps_per_sample, f0):
     return m, dx, sigma, math.exp(-a_h), math.sqrt(-math.expm1(-2.0 * a_h))
 
 
-def _legacy_advance(g, j):
+def _half_step_advance(g, j):
     m = g["m"]
     shift = (j % m) == 0
     w = g["w"]
@@ -570,7 +570,7 @@ def _legacy_advance(g, j):
     return g | {"w": w, "frac": (j % m).astype(w.dtype) / m.astype(w.dtype)}
 
 
-def _legacy_emit(g):
+def _half_step_emit(g):
     w, f = g["w"], g["frac"]
     slope_i, slope_n = w[2] - w[0], w[3] - w[1]  # times 1/(2 dx)
     return RoadInput(q=w[1] + f * (w[2] - w[1]),
@@ -586,12 +586,12 @@ def filtered_noise_stream_profile(key, road_class: str, speed, dt: float, n_step
     Returns (z, dx): z [m], the filtered nodes (E8) at x = k dx, k = 0 .. K (K covers N
     steps plus the stream's look-ahead), so that ``wheel_inputs(z, dx, speed, dt, N,
     x_start=dx)`` gives the stream's inputs (up to rounding). On the fixed grid speed
-    must be concrete (it sets K); on the legacy grid (``half_steps_per_sample``) it may
+    must be concrete (it sets K); on the half-step grid (``half_steps_per_sample``) it may
     be traced and dx = m v dt/2.
     """
     _check_stream_args(n_steps, dt, half_steps_per_sample, contact_length)
     if half_steps_per_sample is not None:
-        m, h, sigma, phi, gain = _legacy_constants(road_class, speed, dt, half_steps_per_sample,
+        m, h, sigma, phi, gain = _half_step_constants(road_class, speed, dt, half_steps_per_sample,
                                                    f0)
         return _stream_samples(key, sigma, phi, gain * sigma, (2 * int(n_steps)) // m + 4), h
     speed_c = _concrete_float("speed", speed, "the fixed-grid profile length depends on it")
@@ -830,9 +830,9 @@ def _interp_uniform(y, dx, x):
     The segment is k = floor(x/dx + 1e-9), not floor(x/dx): XLA may recompute
     ``floor(x/dx)`` inside each fusion that uses it, with different rounding (e.g.
     ``x/dx`` as ``x*(1/dx)`` after folding the constants of x = x_s + v j dt/2), and a
-    sample on a node (common: v dt/2 and dx are often commensurate) then got two
-    different k for y[k] and y[k+1], an O(1) error (found on CPU in qdot at a run's last
-    sample when the road and the simulation were compiled together). With the guard the
+    sample on a node (common: v dt/2 and dx are often commensurate) can then get two
+    different k for y[k] and y[k+1], an O(1) error (seen on CPU in qdot at a run's last
+    sample when the road and the simulation are compiled together). With the guard the
     index is unambiguous unless x/dx lies within rounding of an integer minus 1e-9 (not
     a special point); a sample up to 1e-9 dx before a node is taken from the next
     segment, f in [-1e-9, 1): the same value to 1e-9 of a segment's slope change.

@@ -1,15 +1,18 @@
 """Fixed-step integration of every trackjax model (DESIGN.md items 4, 11).
 
-One time loop for all models. A model is any object with three pure methods
+One time loop for all models. A model is a :class:`trackjax.protocols.Model`, with the
+pure methods
 
 * ``initial_state(params, inputs) -> y0``  static equilibrium, solved (not guessed);
 * ``vector_field(t, y, args) -> dy/dt``    diffrax's signature, ``args = (params, u)``
   where ``u`` is the input pytree evaluated at time ``t``;
-* ``outputs(params, y, u) -> dict``        named output signals at one instant.
+* ``outputs(params, y, u) -> dict``        named output signals at one instant;
+* ``prepare(params) -> prepared``          called once before the loop (e.g. to solve
+  the static equilibrium); ``vector_field`` and ``outputs`` then receive ``prepared`` in
+  place of ``params``. Gradients flow through ``prepare`` (the default is the identity).
 
-and optionally ``prepare(params) -> prepared``: called once before the loop (e.g. to
-solve the static equilibrium); ``vector_field`` and ``outputs`` then receive
-``prepared`` in place of ``params``. Gradients flow through ``prepare``.
+Order of accuracy (tests/test_simulate.py checks it against an exact solution): RK4 4,
+Heun 2, Euler 1; the stability limits are in trackjax.stepsize.
 
 Inputs live on the **half-step grid** ``t_j = t0 + j*dt/2``, ``j = 0 .. 2N``: a pytree of
 arrays whose leading axis has length ``2N + 1``. The classical RK4 stages of step ``k``
@@ -178,7 +181,7 @@ def simulate(
     """Integrate ``model`` over the input grid with a fixed step.
 
     Args:
-      model: object with ``initial_state``, ``vector_field``, ``outputs`` (see module doc).
+      model: a :class:`trackjax.protocols.Model` (see module doc).
       params: parameter pytree of the model.
       inputs: pytree of arrays on the half-step grid, leading axis 2N+1, or an
         :class:`InputStream` that generates them inside the loop.
@@ -207,7 +210,7 @@ def simulate(
     Returns:
       :class:`Solution` with outputs at t0 and after every ``save_every`` steps.
 
-    Loop layout (benchmarks/README.md, "proposed simulate.py changes" 1-3): the steps are
+    Loop layout (the fastest measured on CPU, benchmarks/README.md): the steps are
     scanned directly when ``save_every == 1`` (no nested scan), and only two input
     streams (mid-step and end-of-step values) are scanned; the start-of-step input is the
     previous step's end value, carried.
@@ -364,11 +367,28 @@ def simulate(
     return Solution(ts=ts, ys=ys, out=out, y_final=y_final, stats=stats)
 
 
-def best_chunk(n: int) -> int:
-    """Divisor of n closest to √n (for two-level checkpointing)."""
-    r = math.isqrt(n)
-    for d in range(r, 0, -1):
-        if n % d == 0:
-            other = n // d
-            return d if abs(d - math.sqrt(n)) <= abs(other - math.sqrt(n)) else other
-    return 1
+def best_chunk(n: int, multiple_of: int = 1) -> int:
+    """Checkpoint chunk for two-level checkpointing of an n-step loop (``checkpoint_chunk``).
+
+    The divisor c of n that is a multiple of ``multiple_of`` (pass ``save_every``: it must
+    divide every chunk) closest to √n on a log scale, i.e. with the smallest
+    max(c², n) / min(c², n) (memory ~ c + n/c; compared in exact integer arithmetic); a tie
+    (c and n/c) goes to the smaller chunk. With ``multiple_of = 1`` that is the largest
+    divisor <= √n.
+    """
+    for name, v in (("n", n), ("multiple_of", multiple_of)):
+        if isinstance(v, bool) or int(v) != v or v < 1:
+            raise ValueError(f"best_chunk: {name} = {v!r}; allowed: integer >= 1")
+    n, m = int(n), int(multiple_of)
+    if n % m:
+        raise ValueError(f"best_chunk: multiple_of = {m} must divide n = {n}")
+    small = [d for d in range(1, math.isqrt(n) + 1) if n % d == 0]
+    divisors = sorted(set(small) | {n // d for d in small})
+    best, best_key = None, None
+    for c in divisors:
+        if c % m:
+            continue
+        key = (c * c, n) if c * c >= n else (n, c * c)  # the ratio key[0] / key[1] >= 1
+        if best is None or key[0] * best_key[1] < best_key[0] * key[1]:
+            best, best_key = c, key
+    return best

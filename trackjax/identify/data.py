@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import re
 import warnings
@@ -32,12 +33,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from trackjax._io import json_ready, write_text
+
 P_ATM, PSI = 101325.0, 6894.757293168  # [Pa], [Pa/psi]
 NATIVE_MAP = {"time": "time_s:s", "displacement": "displacement_m:m", "force": "force_N:N",
               "temperature": "temperature_C:C", "pressure": "pressure_Pa:Pa"}
 NATIVE = {f: spec.split(":")[0] for f, spec in NATIVE_MAP.items()}
 REQUIRED = ("time", "displacement", "force")
-UNITS = {  # field -> unit -> SI factor (temperature: a function; iso: ISO date-time)
+# field -> unit -> SI factor (temperature: a function; iso: ISO date-time)
+UNITS: dict[str, dict] = {
     "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "iso": None},
     "displacement": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254},
     "force": {"N": 1.0, "kN": 1e3, "lbf": 4.4482216152605},
@@ -144,13 +148,15 @@ class StrutRecord:
         return dataclasses.replace(self, **cut, meta={**self.meta, "segment": [b + i0, b + i1]})
 
     def to_csv(self, path) -> Path:
-        """Write the native format: full float precision, meta as a JSON comment line."""
+        """Write the native format (atomically): full float precision, meta as a JSON
+        comment line (trackjax._io.json_ready: arrays as lists, non-finite as null)."""
         names = [c for c in NATIVE.values() if getattr(self, c) is not None]
-        info = json.dumps({"source": self.source, "meta": self.meta},
-                          default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
-        np.savetxt(path, np.column_stack([getattr(self, c) for c in names]), fmt="%.17g",
+        info = json.dumps(json_ready({"source": self.source, "meta": self.meta}),
+                          allow_nan=False)
+        buf = io.StringIO()
+        np.savetxt(buf, np.column_stack([getattr(self, c) for c in names]), fmt="%.17g",
                    delimiter=",", header=f"# trackjax-meta: {info}\n{','.join(names)}", comments="")
-        return Path(path)
+        return write_text(path, buf.getvalue())
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,8 +170,15 @@ class LvmRecord:
     source: str = ""
     meta: dict = field(default_factory=dict)
 
-    n = StrutRecord.n
-    dt = StrutRecord.dt
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.time_s.shape[0])
+
+    @property
+    def dt(self) -> float:
+        """Median time step [s]."""
+        return float(np.median(np.diff(self.time_s)))
 
 
 def _floats(cells: list[str], label: str, rows: _Rows, decimal: str = ".") -> np.ndarray:
@@ -333,7 +346,7 @@ def load_csv(path, columns: dict[str, str], sign: dict[str, int] | None = None,
 def load_native(path, drop_nan: bool = False, allow_gaps: bool = False) -> StrutRecord:
     """Load the native format written by ``StrutRecord.to_csv`` (see the module docstring)."""
     si, meta, *_ = _load_table(path, None, {}, False, drop_nan, allow_gaps)
-    info = next((json.loads(c.split("trackjax-meta:", 1)[1]) for c in meta["comments"]
+    info: dict = next((json.loads(c.split("trackjax-meta:", 1)[1]) for c in meta["comments"]
                  if c.lstrip("# ").startswith("trackjax-meta:")), {})
     return _record(si, path, {**info.get("meta", {}), "format": "native",
                               "written_from": info.get("source", "")})
@@ -454,7 +467,8 @@ def load_half_car_drop(path, drop_nan: bool = False) -> LvmRecord:
                              f"{', '.join(UNITS['displacement'])}) is required; got {lv.units}")
         chans[key] = lv.channels[name] * UNITS["displacement"][unit]
         _check_plausible("displacement", name, unit, chans[key])
-    meta = {"format": "half_car_drop", "displacement_zero": "sensor zero, not equilibrium"}
+    meta: dict = {"format": "half_car_drop",
+                  "displacement_zero": "sensor zero, not equilibrium"}
     m = HALF_CAR_NAME.match(path.name)
     if m:
         meta.update(lift=m.group(1), motion="bounce" if m.group(1) == "centre" else "roll",

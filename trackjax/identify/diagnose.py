@@ -56,7 +56,8 @@ import math
 import numpy as np
 from jax.scipy.special import gammaincc
 
-from trackjax.identify.fit import FitResult, _clean
+from trackjax._io import json_ready
+from trackjax.identify.fit import FitResult
 
 __all__ = [
     "CandidateScore",
@@ -274,7 +275,7 @@ class Diagnosis:
 
     def to_dict(self) -> dict:
         """JSON-serialisable dict (non-finite values as None)."""
-        return _clean(dataclasses.asdict(self))
+        return json_ready(dataclasses.asdict(self))
 
     def summary(self) -> str:
         """Short plain-text description of the structure (no model effect named)."""
@@ -414,7 +415,7 @@ class CandidateScore:
     reason: str
 
     def to_dict(self) -> dict:
-        return _clean(dataclasses.asdict(self))
+        return json_ready(dataclasses.asdict(self))
 
 
 def _delta_bic(base: FitResult, cand: FitResult) -> float:

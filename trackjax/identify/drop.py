@@ -32,9 +32,10 @@ onset read the model at t - acq_lag).
 
 Effects (names as identify/effects.py where physical): seal_friction (Coulomb F_c and
 Stribeck excess dF_s per side, ``stribeck_friction`` of hydraulics/friction.py, smoothing
-width v_eps = 2 mm/s, Stribeck velocity fixed at 10 mm/s: free it was never identifiable);
-end_stop (bump stop, gap from equilibrium, w = 1 mm); sensor_delay (unsprung channels read
-at t - delay); quadratic_damping (c2 per side); tire_damping (c_t); acquisition_lag.
+width v_eps = 2 mm/s, Stribeck velocity fixed at 10 mm/s: it is not identifiable from
+these records); end_stop (bump stop, gap from equilibrium, w = 1 mm); sensor_delay
+(unsprung channels read at t - delay); quadratic_damping (c2 per side); tire_damping
+(c_t); acquisition_lag.
 
 Loop (``close_drop_loop``): split_three of loop.py (10 contiguous time segments, 60/20/20
 train/validation/hold-out, interleaved); candidates ranked by rank_candidates on combined
@@ -63,7 +64,7 @@ from trackjax.hydraulics.friction import stribeck_friction
 from trackjax.hydraulics.smooth import softplus
 from trackjax.identify.data import LvmRecord
 from trackjax.identify.diagnose import diagnose, explain_remaining, rank_candidates
-from trackjax.identify.fit import fit_least_squares, nrmse
+from trackjax.identify.fit import FitResult, fit_least_squares, nrmse
 from trackjax.identify.loop import split_three
 from trackjax.identify.params import ParamSpec
 from trackjax.protocols import Model
@@ -97,10 +98,18 @@ DROP_EFFECTS = {
 }
 
 
-HalfCarState = NamedTuple("HalfCarState", [(n, jax.Array) for n in (
-    "z", "phi", "u_l", "u_r", "vz", "vphi", "vu_l", "vu_r")])
-HalfCarState.__doc__ = """Deviation from static equilibrium: z [m], phi [rad] (LH up), wheels
-u_l, u_r [m] (up); vz, vphi, vu_l, vu_r their rates. Scalars (DESIGN.md item 11)."""
+class HalfCarState(NamedTuple):
+    """Deviation from static equilibrium: z [m], phi [rad] (LH up), wheels u_l, u_r [m]
+    (up); vz, vphi, vu_l, vu_r their rates. Scalars (DESIGN.md item 11)."""
+
+    z: jax.Array
+    phi: jax.Array
+    u_l: jax.Array
+    u_r: jax.Array
+    vz: jax.Array
+    vphi: jax.Array
+    vu_l: jax.Array
+    vu_r: jax.Array
 
 
 @params_dataclass
@@ -120,7 +129,7 @@ class DropData:
     dt_sim: float = static_field()
     t_settle: float = static_field()
     onset_s: float | None = static_field()
-    source: str = static_field("")
+    source: str = static_field(default="")
 
     n = property(lambda self: int(self.t.shape[0]))
 
@@ -194,9 +203,11 @@ def _hermite(pos, vel, tau, dt):
 
 @dataclasses.dataclass(frozen=True)
 class HalfCarDropRig(Model):
-    """Drop-rig model for fit_least_squares: ``param_spec(data)``, ``predict(theta, data)
-    -> (4n,)`` [m] (channels concatenated in CHANNELS order); also the simulate.py model
-    (vector field of the module docstring, params a dict of scalars, effects static).
+    """Drop-rig model (a trackjax.protocols.Rig): ``param_spec(data)``,
+    ``initial_theta(data)`` (start values from the record: release time, sensor zeros),
+    ``predict(theta, data) -> (4n,)`` [m] (channels concatenated in CHANNELS order),
+    ``with_effect(name)``, ``check_data(data)``; also the simulate.py model (vector field
+    of the module docstring, params a dict of scalars, effects static).
     added_mass_kg: at the body centre [kg]; fit_*: base check parameters; v_eps [m/s],
     v_stribeck [m/s], stop_width [m]: smoothing widths and the fixed Stribeck velocity."""
 
@@ -254,7 +265,20 @@ class HalfCarDropRig(Model):
         return [e for e in DROP_EFFECTS if e not in self.effects
                 and (e != "acquisition_lag" or data.onset_s is not None)]
 
+    def check_data(self, data: DropData) -> None:
+        """ValueError unless ``data`` is a DropData with (4, n) channels, n >= 3."""
+        if not isinstance(data, DropData):
+            raise ValueError(f"data is a {type(data).__name__}; allowed: DropData "
+                             "(make_drop_data or drop_data)")
+        n = int(data.t.shape[0])
+        if n < 3 or tuple(data.meas.shape) != (4, n) or tuple(data.pre.shape) != (4,) or tuple(
+                data.weights.shape) != (4,):
+            raise ValueError(f"data.meas {tuple(data.meas.shape)}, pre {tuple(data.pre.shape)}, "
+                             f"weights {tuple(data.weights.shape)}; allowed: (4, n) with n = "
+                             f"len(t) = {n} >= 3, (4,), (4,)")
+
     def param_spec(self, data: DropData) -> dict[str, ParamSpec]:
+        """Base parameters (start values from ``data``), then those of each effect."""
         c0 = RIG["c_nominal"]
         s = {"c_LH": P(c0, "log", 20.0, 3000.0, unit="N s/m", doc="damper LH"),
              "c_RH": P(c0, "log", 20.0, 3000.0, unit="N s/m", doc="damper RH"),
@@ -274,6 +298,10 @@ class HalfCarDropRig(Model):
         for e in self.effects:
             s.update({k: dataclasses.replace(v, effect=e) for k, v in DROP_EFFECTS[e].items()})
         return s
+
+    def initial_theta(self, data: DropData) -> dict[str, float]:
+        """{name: start value} of ``param_spec(data)`` [SI]."""
+        return {k: s.value for k, s in self.param_spec(data).items()}
 
     def physical(self, theta) -> dict:
         """Parameters of the vector field (SI) from theta (fitted and fixed values)."""
@@ -320,7 +348,7 @@ def _j(theta):  # parameter dict -> float arrays for the jitted functions
 
 
 # ----------------------------------------------------------------------------- fitting
-def channel_errors(rig, theta, data, split) -> dict:
+def channel_errors(rig: HalfCarDropRig, theta, data: DropData, split) -> dict:
     """NRMSE per set and channel, ``combined`` (RMS over channels), residual (4, n) [m]."""
     m = np.asarray(data.meas)
     e = np.asarray(_predict(rig, _j(theta), data)).reshape(4, -1) - m
@@ -338,9 +366,11 @@ def _inside(v, s):  # a start value that ran to a bound (log: 0, logit: an end),
     return max(v, 1e-6 * s.value) if s.transform == "log" else v
 
 
-def fit_drop(rig, data, split, *, n_starts=2, seed=0, init=None, max_iter=40):
+def fit_drop(rig: HalfCarDropRig, data: DropData, split, *, n_starts=2, seed=0, init=None,
+             max_iter=40) -> tuple[FitResult, dict]:
     """Weighted LM fit on the train segments; returns (FitResult, errors). The result's
     ``nrmse_holdout`` is replaced by the combined VALIDATION NRMSE (what ranking uses)."""
+    rig.check_data(data)
     spec = rig.param_spec(data)
     if init:
         spec = {k: dataclasses.replace(s, value=_inside(float(init[k]), s)) if k in init else s
@@ -370,7 +400,7 @@ def signals(theta, data, err) -> dict:
     return out
 
 
-def _diagnoses(rig, fit, data, err):
+def _diagnoses(rig: HalfCarDropRig, fit: FitResult, data: DropData, err):
     sig, t, out = signals(fit.theta, data, err), np.asarray(data.t), {}
     for i, c in enumerate(CHANNELS):
         names = ("stroke_rate", "stroke") + ("wheel_velocity",) * c.startswith("unsprung")
@@ -379,7 +409,7 @@ def _diagnoses(rig, fit, data, err):
     return out
 
 
-def _step(rig, data, fit, err, diags, note):
+def _step(rig: HalfCarDropRig, data: DropData, fit: FitResult, err, diags, note):
     spec = rig.param_spec(data)
     return {"effects": list(rig.effects), "note": note, "k": fit.k, "bic": fit.bic,
             "identifiable": fit.identifiable, "unidentifiable": list(fit.unidentifiable),
@@ -389,11 +419,19 @@ def _step(rig, data, fit, err, diags, note):
             "diagnosis": {c: d.summary() for c, d in diags.items()}}
 
 
-DropLoopResult = NamedTuple("DropLoopResult", [(n, object) for n in (
-    "report", "rig", "fit", "base_rig", "base_fit", "data", "split", "errors_before",
-    "errors_after")])
-DropLoopResult.__doc__ = """report (JSON-ready dict), final and base rig and FitResult, data,
-split, errors (channel_errors, with the (4, n) residuals) of the base and final fits."""
+class DropLoopResult(NamedTuple):
+    """report (JSON-ready dict), final and base rig and FitResult, data, split, errors
+    (channel_errors, with the (4, n) residuals) of the base and final fits."""
+
+    report: dict
+    rig: HalfCarDropRig
+    fit: FitResult
+    base_rig: HalfCarDropRig
+    base_fit: FitResult
+    data: DropData
+    split: tuple
+    errors_before: dict
+    errors_after: dict
 
 
 def close_drop_loop(data: DropData, rig: HalfCarDropRig | None = None, *, candidates=None,
@@ -413,7 +451,8 @@ def close_drop_loop(data: DropData, rig: HalfCarDropRig | None = None, *, candid
         if not left:
             outcome = "every candidate effect is in the model"
             break
-        fits, errs = {}, {}
+        fits: dict[str, FitResult] = {}
+        errs: dict[str, dict] = {}
         fresh = {k: v for k, v in fit.theta.items() if k not in BASE_PHYSICS}
         for name in left:
             for init in (fit.theta, fresh) if fresh_start else (fit.theta,):
@@ -491,6 +530,7 @@ def free_decay(t, x, f0: float) -> dict:
         r = least_squares(res, [span / 2, 0.05, f0, ph, float(x.mean())], bounds=(lo, hi),
                           x_scale=[span, 0.05, f0, 1.0, span])
         best = r if best is None or r.cost < best.cost else best
+    assert best is not None  # eight starts ran
     amp, z, f, _, _ = best.x
     return {"f_hz": float(f), "zeta": float(z), "amplitude": float(amp),
             "nrmse": float(np.sqrt(np.mean(best.fun**2)) / max(float(np.std(x)), 1e-30))}

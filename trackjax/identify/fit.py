@@ -59,6 +59,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trackjax._io import json_ready
 from trackjax.identify.params import ParamSpec
 
 __all__ = ["FitResult", "fit_least_squares", "from_unconstrained", "nrmse", "to_unconstrained"]
@@ -165,23 +166,6 @@ def _lag1(r: np.ndarray, ii: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- result
-def _clean(obj):
-    """JSON-safe copy: arrays to lists, numpy scalars to Python, non-finite floats to None."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.ndarray, jax.Array)):
-        return _clean(np.asarray(obj).tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
-
-
 @dataclasses.dataclass
 class FitResult:
     """Outcome of ``fit_least_squares`` (SI units of the spec; train-set statistics).
@@ -223,7 +207,7 @@ class FitResult:
 
     def to_dict(self) -> dict:
         """JSON-serialisable dict (``json.dumps(..., allow_nan=False)`` works)."""
-        return _clean(dataclasses.asdict(self))
+        return json_ready(dataclasses.asdict(self))
 
 
 # ----------------------------------------------------------------------------- LM core
@@ -278,6 +262,7 @@ def _levenberg_marquardt(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
                 rho = -1.0
         small = abs(F - F_new) <= tol * F and pred <= tol * F and rho <= 2.0
         if rho > 0:
+            assert J_new is not None  # computed above whenever rho > 0
             u, r, J, F = u_new, r_new, J_new, F_new
             A, g = J.T @ J, J.T @ r
             dA = np.diag(A).copy()
@@ -379,23 +364,23 @@ def fit_least_squares(
     """
     measured = np.asarray(measured, dtype=float)
     if measured.ndim != 1:
-        raise ValueError(f"measured must be 1-D (N,), got shape {measured.shape}")
+        raise ValueError(f"measured has shape {measured.shape}; allowed: 1-D (N,)")
     N = measured.shape[0]
     fixed = dict(fixed or {})
     unknown = sorted(set(fixed) - set(spec))
     if unknown:
-        raise ValueError(f"fixed names {unknown} are not in the spec {sorted(spec)}")
+        raise ValueError(f"fixed names {unknown} are not in the spec; allowed: {sorted(spec)}")
     spec_free = {nm: s for nm, s in spec.items() if nm not in fixed}
     names, k = list(spec_free), len(spec_free)
     if k == 0:
-        raise ValueError("no free parameters: every spec entry is fixed")
+        raise ValueError("fixed holds every spec entry; allowed: at least one free parameter")
     tr = _index(train_idx, N, "train_idx")
     ho = None if holdout_idx is None else _index(holdout_idx, N, "holdout_idx")
     if ho is not None and np.intersect1d(tr, ho).size:
         raise ValueError("train_idx and holdout_idx overlap")
     n = tr.size
     if n == 0:
-        raise ValueError("train_idx is empty")
+        raise ValueError("train_idx is empty; allowed: at least one index in [0, N - 1]")
     bad = tr[~np.isfinite(measured[tr])]
     if bad.size:
         raise ValueError(f"measured is not finite at {bad.size} train indices, first {bad[0]}")
@@ -426,7 +411,9 @@ def fit_least_squares(
     rng = _seed(key_or_seed)
     starts0 = [{nm: s.value for nm, s in spec_free.items()}]
     starts0 += [_draw(spec_free, rng) for _ in range(max(n_starts, 1) - 1)]
-    best, costs, notes = None, [], []
+    best: _Run | None = None
+    costs: list[float | None] = []
+    notes: list[str] = []
     for i, th0 in enumerate(starts0):
         u0 = np.array([float(_u_of(th0[nm], spec_free[nm])) for nm in names])
         run = _levenberg_marquardt(res_fn, jac_fn, u0, max_iter, tol)

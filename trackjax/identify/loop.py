@@ -4,12 +4,12 @@ for its parameters, refit, repeat until no candidate qualifies.
 Data split (by contiguous time segments, ``split_three``): **train** segments are the
 only data any fit sees; **validation** segments choose the effects (candidate ranking by
 validation NRMSE reduction + BIC on train, diagnose.rank_candidates); **hold-out**
-segments are used for nothing but the reported before/after errors. The issue asks to
-rank candidates by "hold-out error reduction" and also that "hold-out is never used for
-fitting or for choosing effects"; both hold with the three-way split: the ranking uses
-the validation segments, and the hold-out segments that the report quotes were never
-seen by a fit or by a choice. With ``mode="interleaved"`` (default) the record is cut
-into ``n_segments`` pieces and the validation / hold-out pieces alternate through it,
+segments are used for nothing but the reported before/after errors. So candidates are
+ranked by their error reduction on data no fit has seen (validation; fit_least_squares
+gets the validation indices as its ``holdout_idx``, so a FitResult's ``nrmse_holdout``
+is the validation NRMSE here), and the hold-out errors the report quotes come from data
+that no fit and no choice has seen. With ``mode="interleaved"`` (default) the record is
+cut into ``n_segments`` pieces and the validation / hold-out pieces alternate through it,
 so slow drifts (temperature) are present in all three sets; ``mode="tail"`` takes the
 last pieces as hold-out (excitation in the hold-out differs from the fitting one when
 the record was made that way: the undeclared-effect tests do that).
@@ -29,13 +29,16 @@ import dataclasses
 import math
 import time
 
+import jax.numpy as jnp
 import numpy as np
 
+from trackjax._io import json_ready
 from trackjax.identify import effects as fx
 from trackjax.identify.data import StrutRecord
-from trackjax.identify.diagnose import diagnose, explain_remaining, rank_candidates
-from trackjax.identify.fit import fit_least_squares, nrmse
-from trackjax.identify.rig import GasDamperRig, HanUnitRig, QuarterCarRig, rig_data
+from trackjax.identify.diagnose import Diagnosis, diagnose, explain_remaining, rank_candidates
+from trackjax.identify.fit import FitResult, fit_least_squares, nrmse
+from trackjax.identify.rig import GasDamperRig, HanUnitRig, QuarterCarRig, RigData, rig_data
+from trackjax.protocols import Rig
 
 __all__ = ["split_three", "close_the_loop", "LoopResult", "make_rig"]
 
@@ -67,7 +70,7 @@ def split_three(n: int, n_segments: int = 10, mode: str = "interleaved"):
 
 
 def make_rig(model: str = "strut", preset: str = "han2017_unit", fit_offset: bool = False,
-             effects=()):
+             effects=()) -> Rig:
     """Rig model from CLI words: model "strut" with preset "han2017_unit" (seed-001 unit,
     or any preset path with a [unit] section) or "gas_damper" (generic gas damper), or
     model "quarter-car" (measured road in the displacement column -> body acceleration
@@ -83,20 +86,21 @@ def make_rig(model: str = "strut", preset: str = "han2017_unit", fit_offset: boo
 
 @dataclasses.dataclass
 class LoopResult:
+    """report (JSON-ready dict), final and base rig and FitResult, the (decimated) data,
+    the (train, validation, holdout) split, residuals (n,) of the base and final fits."""
+
     report: dict
-    rig: object
-    fit: object
-    base_rig: object
-    base_fit: object
-    data: object
+    rig: Rig
+    fit: FitResult
+    base_rig: Rig
+    base_fit: FitResult
+    data: RigData
     split: tuple
     residual_before: np.ndarray
     residual_after: np.ndarray
 
 
-def _errors(rig, fit, data, measured, split):
-    import jax.numpy as jnp
-
+def _errors(rig: Rig, fit: FitResult, data, measured, split):
     y = np.asarray(rig.predict({k: jnp.asarray(v) for k, v in fit.theta.items()}, data))
     e = y - measured
     tr, va, ho = split
@@ -104,7 +108,7 @@ def _errors(rig, fit, data, measured, split):
                "holdout": nrmse(e, measured, ho)}
 
 
-def _diag(e, data):
+def _diag(e, data) -> Diagnosis:
     sig = {"velocity": np.asarray(data.v), "displacement": np.asarray(data.x),
            "acceleration": np.asarray(data.a), "time": np.asarray(data.t)}
     if data.has_temperature:
@@ -113,8 +117,9 @@ def _diag(e, data):
                     dt=float(data.dt))
 
 
-def _fit(rig, data, measured, split, n_starts, seed, init=None, max_iter=60, fixed=None):
-    spec = rig.param_spec()
+def _fit(rig: Rig, data, measured, split, n_starts, seed, init=None, max_iter=60,
+         fixed=None) -> FitResult:
+    spec = rig.param_spec(data)
     if init:
         spec = {k: (dataclasses.replace(s, value=_start_value(float(init[k]), s))
                     if k in init else s) for k, s in spec.items()}
@@ -125,12 +130,13 @@ def _fit(rig, data, measured, split, n_starts, seed, init=None, max_iter=60, fix
                              fixed=fixed or None)
 
 
-def _step_record(rig, fit, errs, diag, ranking=None, note=""):
+def _step_record(rig: Rig, data, fit: FitResult, errs, diag: Diagnosis, ranking=None, note=""):
+    spec = rig.param_spec(data)
     return {
         "effects": list(rig.effects),
-        "parameters": {k: {"value": v, "stderr": _finite_or_none(fit.stderr.get(k)),
-                           "unit": rig.param_spec()[k].unit,
-                           "effect": rig.param_spec()[k].effect} for k, v in fit.theta.items()},
+        "parameters": {k: {"value": v, "stderr": json_ready(fit.stderr.get(k)),
+                           "unit": spec[k].unit, "effect": spec[k].effect}
+                       for k, v in fit.theta.items()},
         "k": fit.k,
         "bic": fit.bic,
         "nrmse_train": errs["train"],
@@ -147,7 +153,8 @@ def _step_record(rig, fit, errs, diag, ranking=None, note=""):
 
 
 def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas_damper",
-                   fit_offset: bool | None = None, *, rig=None, n_segments: int = 10,
+                   fit_offset: bool | None = None, *, rig: Rig | None = None,
+                   n_segments: int = 10,
                    split_mode: str = "interleaved", n_starts: int = 3, max_effects: int = 3,
                    candidates=None, seed: int = 0, decimate: int = 1, smooth_window=None,
                    min_rel_improvement: float = 0.02, fixed=None, progress=None) -> LoopResult:
@@ -179,7 +186,7 @@ def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas
     base_fit = _fit(rig, data, measured, split, n_starts, seed, fixed=fixed)
     e0, err0 = _errors(rig, base_fit, data, measured, split)
     d0 = _diag(e0, data)
-    steps = [_step_record(rig, base_fit, err0, d0, note="base model")]
+    steps = [_step_record(rig, data, base_fit, err0, d0, note="base model")]
     cur_rig, cur_fit, cur_err, cur_e, cur_d = rig, base_fit, err0, e0, d0
     outcome = ""
     while len(cur_rig.effects) - len(rig.effects) < max_effects:
@@ -208,7 +215,7 @@ def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas
         cur_rig, cur_fit = cand_rigs[best.name], cand_fits[best.name]
         cur_e, cur_err = _errors(cur_rig, cur_fit, data, measured, split)
         cur_d = _diag(cur_e, data)
-        steps.append(_step_record(cur_rig, cur_fit, cur_err, cur_d,
+        steps.append(_step_record(cur_rig, data, cur_fit, cur_err, cur_d,
                                   note=f"added {best.name}: {best.reason}"))
         say(f"added {best.name}: hold-out NRMSE {cur_err['holdout']:.4g}")
     else:
@@ -253,17 +260,9 @@ def _start_value(value, spec):
     return value
 
 
-def _finite_or_none(x):
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
 def _decimate(data, k):
-    import dataclasses as dc
-
-    import jax.numpy as jnp
-
     kw = {}
-    for f in dc.fields(data):
+    for f in dataclasses.fields(data):
         v = getattr(data, f.name)
         if f.name == "dt":
             kw[f.name] = v * k

@@ -1,8 +1,8 @@
 """Parameter specifications shared by the rig models (effects.py, rig.py) and fit.py.
 
-A model to be identified exposes ``param_spec() -> dict[str, ParamSpec]`` and
-``predict(theta: dict[str, jax.Array], data) -> jax.Array``. ``fit.py`` maps each
-parameter to an unconstrained variable:
+A rig to be identified (trackjax.protocols.Rig) exposes ``param_spec(data) ->
+dict[str, ParamSpec]`` and ``predict(theta: dict[str, jax.Array], data) -> jax.Array``.
+``fit.py`` maps each parameter to an unconstrained variable:
 
 * ``transform="log"``   value = exp(u)            (positive parameters; the default)
 * ``transform="logit"`` value = lo + (hi-lo)/(1+exp(-u))   (bounded parameters)
@@ -40,10 +40,11 @@ class ParamSpec:
         if self.transform not in ("log", "logit", "none"):
             raise ValueError(f"transform = {self.transform!r}; allowed: log, logit, none")
         if self.transform == "log" and not self.value > 0:
-            raise ValueError(f"log-transformed parameter needs value > 0, got {self.value}")
+            raise ValueError(f"ParamSpec value = {self.value!r} with transform 'log'; "
+                             "allowed: value > 0")
         if self.transform == "logit":
             if self.lower is None or self.upper is None or not self.lower < self.value < self.upper:
                 raise ValueError(
-                    f"logit parameter needs lower < value < upper, got "
-                    f"{self.lower} < {self.value} < {self.upper}"
+                    f"ParamSpec lower = {self.lower!r}, value = {self.value!r}, upper = "
+                    f"{self.upper!r} with transform 'logit'; allowed: lower < value < upper"
                 )

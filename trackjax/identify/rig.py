@@ -1,10 +1,12 @@
 """Rig models for identification: measured stroke (or road) -> predicted force (or body acc).
 
-Interface to identify/fit.py: ``model.param_spec() -> {name: ParamSpec}`` and
-``model.predict(theta, data) -> (n,)``, pure jnp (jit/grad/vmap-safe), ``theta`` the
-physical values. ``data`` is a :class:`RigData` built by :func:`rig_data` from a
-StrutRecord. Effects (identify/effects.py, which states their equations) are static
-configuration: ``model.with_effect(name)`` returns the model with one more effect.
+Interface (trackjax.protocols.Rig, used by identify/fit.py and loop.py):
+``rig.param_spec(data=None) -> {name: ParamSpec}``, ``rig.initial_theta(data=None)``,
+``rig.predict(theta, data) -> (n,)``, pure jnp (jit/grad/vmap-safe), ``theta`` the
+physical values, and ``rig.check_data(data)``. ``data`` is a :class:`RigData` built by
+:func:`rig_data` from a StrutRecord (these rigs' specs do not depend on it). Effects
+(identify/effects.py, which states their equations) are static configuration:
+``rig.with_effect(name)`` returns the rig with one more effect.
 
 Data (``rig_data``): v, a are Savitzky-Golay derivatives of x (Savitzky & Golay, Anal.
 Chem. 36 (1964) 1627): least-squares polynomials of order p = 3 over an odd window of W
@@ -97,8 +99,8 @@ class RigData:
     T: jax.Array
     F: jax.Array
     dt: jax.Array
-    has_temperature: bool = static_field(False)
-    smooth_window: int = static_field(0)
+    has_temperature: bool = static_field(default=False)
+    smooth_window: int = static_field(default=0)
 
     n = property(lambda self: int(self.t.shape[0]))
 
@@ -177,7 +179,9 @@ def _spec(value, transform="log", unit="", doc="", **kw):
 
 
 class _Rig:
-    """Shared: effect configuration, parameter specs, data checks."""
+    """Shared part of the rigs (each satisfies trackjax.protocols.Rig): effect
+    configuration, parameter specs, data checks. Hooks of a subclass: ``_base_specs()``,
+    ``_effect_init()`` (initial values of the effect parameters), ``predict``."""
 
     def __init__(self, effects, init, **config):
         self._config = config  # constructor arguments, for with_effect
@@ -192,7 +196,7 @@ class _Rig:
     def has(self, name: str) -> bool:
         return name in self.effects
 
-    def with_effect(self, name: str):
+    def with_effect(self, name: str) -> _Rig:
         """The same rig with one more effect (same configuration and init)."""
         return type(self)(effects=self.effects + (name,), init=self._init, **self._config)
 
@@ -200,8 +204,9 @@ class _Rig:
     _delay = {"delay": 0.0}
     _friction = {"f_coulomb": 20.0, "df_stribeck": 10.0, "v_stribeck": 0.01}
 
-    def param_spec(self) -> dict[str, ParamSpec]:
-        """Base parameters, then those of each effect (initial values in SI)."""
+    def param_spec(self, data: RigData | None = None) -> dict[str, ParamSpec]:
+        """Base parameters, then those of each effect (initial values in SI). ``data`` is
+        accepted for the Rig contract; these rigs' specs do not depend on the record."""
         specs = {**self._base_specs(),
                  **fx.effect_specs(self.effects, self._effect_init(), self._override)}
         for name, value in self._init.items():
@@ -209,8 +214,19 @@ class _Rig:
                 specs[name] = dataclasses.replace(specs[name], value=float(value))
         return specs
 
-    def initial_theta(self) -> dict[str, float]:
-        return {k: s.value for k, s in self.param_spec().items()}
+    def initial_theta(self, data: RigData | None = None) -> dict[str, float]:
+        """{name: initial value} of ``param_spec`` [SI]."""
+        return {k: s.value for k, s in self.param_spec(data).items()}
+
+    def predict(self, theta: dict, data: RigData) -> jax.Array:
+        """The predicted measured channel at the samples of ``data`` (subclasses)."""
+        raise NotImplementedError(f"{type(self).__name__}.predict")
+
+    def _base_specs(self) -> dict[str, ParamSpec]:
+        raise NotImplementedError(f"{type(self).__name__}._base_specs")
+
+    def _effect_init(self) -> dict[str, float]:
+        raise NotImplementedError(f"{type(self).__name__}._effect_init")
 
     def check_data(self, data: RigData, theta=None) -> None:
         """ValueError for a temperature effect without temperature, or a short record."""
@@ -229,7 +245,32 @@ class _StrutRig(_Rig):
     """Gas spring + restriction branch + additive effects, driven by x(t) (module doc).
     Hooks: _area, _gas_params(theta) -> (p0, v0, n), _D(u, c, q) branch law (tube dp [Pa]
     of flow u, or valve force [N] of velocity u), _q(theta), _w_scale (u per stroke rate),
-    _branch_scale (force per branch unit), _branch_gas (y includes p)."""
+    _branch_scale (force per branch unit), _branch_gas (y includes p), _stiffness(theta)
+    (oil_compressibility), _inertia_mass(theta) (fluid_inertia) [kg]."""
+
+    fit_offset: bool
+    p_atm: float
+    friction_width: float
+    stop_width: float
+    _area: float
+    _w_scale: float
+    _branch_scale: float
+    _branch_gas: bool
+
+    def _gas_params(self, th) -> tuple:
+        raise NotImplementedError(f"{type(self).__name__}._gas_params")
+
+    def _q(self, th):
+        raise NotImplementedError(f"{type(self).__name__}._q")
+
+    def _D(self, u, c, q):
+        raise NotImplementedError(f"{type(self).__name__}._D")
+
+    def _stiffness(self, th):
+        raise NotImplementedError(f"{type(self).__name__}._stiffness")
+
+    def _inertia_mass(self, th):
+        raise NotImplementedError(f"{type(self).__name__}._inertia_mass")
 
     def predict(self, theta: dict, data: RigData) -> jax.Array:
         """Force [N] at the samples of ``data``."""
@@ -248,6 +289,7 @@ class _StrutRig(_Rig):
             c_h = c_s if half is None else fx.viscosity_factor(half[3], t0, th["b_visc"])
         q, k_leak = self._q(th), th["k_leak"] if self.has("leakage") else 0.0
         if comp:
+            assert half is not None  # set above whenever oil_compressibility is on
             yg_h = p_h if self._branch_gas else 0.0
             y = fx.compliance(self._D, q, c_h, yg_h, self._w_scale * half[1], half[2],
                               self._stiffness(th), k_leak)
@@ -298,7 +340,7 @@ class HanUnitRig(_StrutRig):
         if "unit" not in data or set(unit) - fields:
             raise ValueError(f"preset [unit] fields {sorted(set(unit) - fields) or 'missing'}; "
                              f"allowed: {sorted(fields)}")
-        self.unit = HPSUnit(**unit).validate()
+        self.unit = HPSUnit(**unit)  # validated on construction
         self.oil_volume = float(data.get("rig", {}).get("oil_volume", 8.0e-4))
         check_positive("rig.oil_volume", self.oil_volume, "m^3")
         check_positive("friction_width", friction_width, "m/s")
@@ -427,7 +469,9 @@ class GasDamperRig(_StrutRig):
 
 @params_dataclass
 class _RigStrut:
-    """Linear strut about static equilibrium (+ optional friction and bump stop)."""
+    """Linear strut about static equilibrium (+ optional friction and bump stop), a
+    trackjax.protocols.Strut: force(s, v) [N], uses_gravity, stroke_max (the static-stroke
+    bracket of quarter_car.static_stroke, unused by a deviation model) [m]."""
 
     k: float
     c: float
@@ -440,6 +484,12 @@ class _RigStrut:
     stop_width: float = 2e-3
 
     uses_gravity, stroke_max = False, 1.0  # deviation model (quarter_car.static_stroke)
+
+    def linearisation_strokes(self) -> dict:
+        """Strokes where trackjax.stepsize linearises besides the static equilibrium [m]:
+        2 smoothing widths past stroke_max and past 0 (as for the hydraulic struts)."""
+        return {"bump stop": self.stroke_max + 2 * self.stop_width,
+                "rebound stop": -2 * self.stop_width}
 
     def force(self, s, v):
         return (self.k * s + self.c * v
@@ -486,8 +536,9 @@ class QuarterCarRig(_Rig):
         kw.update(dict(x_stop=th["x_stop"], k_stop=th["k_stop"]) if self.has("end_stop") else {})
         strut = _RigStrut(th["k_s"], th["c_s"], friction_width=self.friction_width,
                           stop_width=self.stop_width, **kw)
-        params = QuarterCarParams(self.body_mass, self.axle_mass, th["k_t"], self.tire_damping,
-                                  strut)
+        params = QuarterCarParams(body_mass=self.body_mass, axle_mass=self.axle_mass,
+                                  tire_stiffness=th["k_t"], tire_damping=self.tire_damping,
+                                  strut=strut)
         return simulate(QuarterCar(), params, road, data.dt, outputs=(self.output,)).out[
             self.output]
 

@@ -47,10 +47,10 @@ transient with ``discard`` and use a record long compared with the slowest perio
    For a sinusoid of RMS a_rms [m/s^2] at frequency f the mean absorbed power is
    P = K(f) a_rms^2 with K(f) = |H_ap(j 2 pi f)|^2 / 0.3048^2 [W/(m/s^2)^2] (peak near 4-5 Hz:
    K(5 Hz) = 2.109 W/(m/s^2)^2 = 0.1959 W/(ft/s^2)^2, so 6 W is reached at 1.69 m/s^2 = 0.172 g
-   RMS at 5 Hz). NOTE: no original Lee-Pradko K(f) table or Lins filter report was found in the
-   reference material available when this module was written, so the coefficients above are not
-   checked against the primary US Army sources; treat absolute watts as the Chrono-TACOM
-   formulation, and relative comparisons (RCAP) as the robust use.
+   RMS at 5 Hz). NOTE: the coefficients above are not checked against the primary US Army
+   sources (no original Lee-Pradko K(f) table or Lins filter report is in the reference
+   material); treat absolute watts as the Chrono-TACOM formulation, and relative comparisons
+   (RCAP) as the robust use.
    The mean absorbed power is the Parseval sum (1/N^2) sum_k c_k K(f_k) |X_k|^2.
 
 4. Cumulative absorbed power and its relative value (seed 002, eq. 6.1)::
@@ -71,13 +71,13 @@ import jax
 import jax.numpy as jnp
 
 from trackjax._validate import check_positive
-from trackjax.metrics.spectra import (
-    _abs2,
-    _as_signal,
-    _check_discard,
-    _onesided_weights,
-    _rfft_freqs,
-    _safe_sqrt,
+from trackjax.metrics.signal import (
+    abs2,
+    as_signal,
+    check_discard,
+    onesided_weights,
+    rfft_freqs,
+    safe_sqrt,
 )
 
 # ISO 2631-1:1997 Annex A, Table A.2 (and ISO 8041), weighting Wk.
@@ -105,8 +105,8 @@ ABSORBED_POWER_LIMIT_W = 6.0  # comfort limit, seed 002 (Donahue & Hedrick 2003)
 
 def _signal_and_dt(name, x, dt, discard):
     check_positive("dt", dt, "s")
-    x = _as_signal(name, x)
-    d = _check_discard(discard, x.shape[0])
+    x = as_signal(name, x)
+    d = check_discard(discard, x.shape[0])
     return x[d:]
 
 
@@ -114,16 +114,16 @@ def _signal_and_dt(name, x, dt, discard):
 def _parseval_weighted(x, dt, gain2_of_f):
     """(1/N^2) sum_k c_k g(f_k) |X_k|^2: mean square of x after a filter with |H|^2 = g."""
     n = x.shape[0]
-    c = jnp.asarray(_onesided_weights(n))
-    g = gain2_of_f(_rfft_freqs(n, dt))
-    return jnp.sum(c * g * _abs2(jnp.fft.rfft(x))) / n**2
+    c = jnp.asarray(onesided_weights(n))
+    g = gain2_of_f(rfft_freqs(n, dt))
+    return jnp.sum(c * g * abs2(jnp.fft.rfft(x))) / n**2
 
 
 @partial(jax.jit, static_argnums=2)
 def _fft_filter(x, dt, h_of_f):
     """Circular FFT filtering of a real signal by the complex response H(j 2 pi f)."""
     n = x.shape[0]
-    return jnp.fft.irfft(jnp.fft.rfft(x) * h_of_f(_rfft_freqs(n, dt)), n=n)
+    return jnp.fft.irfft(jnp.fft.rfft(x) * h_of_f(rfft_freqs(n, dt)), n=n)
 
 
 # --------------------------------------------------------------------------- RMS
@@ -133,9 +133,9 @@ def rms(x, discard=0):
     x: signal, shape (N,). discard: number of initial samples skipped (settling), static int.
     The square root uses the double-`where` trick, so the gradient is finite at x = 0.
     """
-    x = _as_signal("x", x)
-    d = _check_discard(discard, x.shape[0])
-    return _safe_sqrt(jnp.mean(x[d:] ** 2))
+    x = as_signal("x", x)
+    d = check_discard(discard, x.shape[0])
+    return safe_sqrt(jnp.mean(x[d:] ** 2))
 
 
 # --------------------------------------------------------------------------- ISO 2631-1 Wk
@@ -155,7 +155,7 @@ def _wk_complex(f):
 
 
 def _wk_gain2(f):
-    return _abs2(_wk_complex(f))
+    return abs2(_wk_complex(f))
 
 
 def wk_weighting(f):
@@ -172,7 +172,7 @@ def wk_weighted_rms(acc, dt, discard=0):
     """
     x = _signal_and_dt("acc", acc, dt, discard)
     ms = _parseval_weighted(x, dt, _wk_gain2)
-    return _safe_sqrt(ms)
+    return safe_sqrt(ms)
 
 
 def wk_filter(acc, dt):
@@ -181,7 +181,7 @@ def wk_filter(acc, dt):
     acc: acceleration [m/s^2], shape (N,). dt: sample step [s] > 0.
     """
     check_positive("dt", dt, "s")
-    return _fft_filter(_as_signal("acc", acc), dt, _wk_complex)
+    return _fft_filter(as_signal("acc", acc), dt, _wk_complex)
 
 
 # --------------------------------------------------------------------------- absorbed power
@@ -194,7 +194,7 @@ def _ap_complex(f):
 def absorbed_power_coefficient(f):
     """K(f) = |H_ap(j 2 pi f)|^2 / 0.3048^2 [W/(m/s^2)^2]: mean absorbed power per squared RMS
     vertical acceleration of a sinusoid of frequency f [Hz] (P = K a_rms^2)."""
-    return _abs2(_ap_complex(f)) / M_PER_FT**2
+    return abs2(_ap_complex(f)) / M_PER_FT**2
 
 
 def absorbed_power(acc, dt, discard=0):
@@ -216,7 +216,7 @@ def absorbed_power_series(acc, dt):
     mean functions) if the record does not start in steady state.
     """
     check_positive("dt", dt, "s")
-    x = _as_signal("acc", acc)
+    x = as_signal("acc", acc)
     y = _fft_filter(x / M_PER_FT, dt, _ap_complex)
     return y**2
 
@@ -228,7 +228,7 @@ def cap(p, dt):
     Returns the time history, shape (N,), with T_k = (k+1) dt; the last value is mean(p).
     """
     check_positive("dt", dt, "s")
-    p = _as_signal("p", p)
+    p = as_signal("p", p)
     t = dt * jnp.arange(1, p.shape[0] + 1)
     return jnp.cumsum(p * dt) / t
 

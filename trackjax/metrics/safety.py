@@ -44,7 +44,7 @@ import jax.numpy as jnp
 
 from trackjax._validate import check_positive
 from trackjax.metrics.comfort import rms
-from trackjax.metrics.spectra import _as_signal, _check_discard, _safe_sqrt
+from trackjax.metrics.signal import as_signal, check_discard, safe_sqrt
 
 GROUSER_HEIGHT_M = 0.058  # track grouser (teeth) height, seed 001 sec. 4.2 [m]
 DESIGN_STROKE_M = 0.20  # designed actuation-cylinder stroke, seed 001 Table 2 [m]
@@ -58,7 +58,7 @@ def dynamic_load_ratio(force, static_load):
     static_load: static wheel load F_s [N], scalar > 0.
     """
     check_positive("static_load", static_load, "N")
-    f = _as_signal("force", force)
+    f = as_signal("force", force)
     return (f - static_load) / static_load
 
 
@@ -135,13 +135,13 @@ def stroke_rms(stroke, discard=0):
     stroke: cylinder stroke measured from the static (equilibrium) position [m], shape (N,).
     discard: number of initial samples skipped (settling), static int.
     """
-    return rms(_as_signal("stroke", stroke), discard)
+    return rms(as_signal("stroke", stroke), discard)
 
 
 def std(x, discard=0):
     """Population standard deviation of x[discard:] [unit of x], e.g. F_D of the track
     tensioning force (seed 001 sec. 4.3)."""
-    x = _as_signal("x", x)
-    d = _check_discard(discard, x.shape[0])
+    x = as_signal("x", x)
+    d = check_discard(discard, x.shape[0])
     x = x[d:]
-    return _safe_sqrt(jnp.mean((x - jnp.mean(x)) ** 2))
+    return safe_sqrt(jnp.mean((x - jnp.mean(x)) ** 2))

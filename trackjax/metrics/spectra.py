@@ -41,67 +41,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from trackjax._validate import check_choice, check_positive, check_range
+from trackjax.metrics.signal import abs2, as_signal, onesided_weights, rfft_freqs
 
 WINDOWS = ("hann", "boxcar")
 
 
-# --------------------------------------------------------------------------- shared helpers
-def _as_signal(name: str, x) -> jnp.ndarray:
-    """Return x as a floating 1-D jnp array of at least two samples, or raise naming `name`."""
-    x = jnp.asarray(x)
-    if x.ndim != 1:
-        raise ValueError(
-            f"{name} must be a 1-D array for one instance (got shape {x.shape}); "
-            "batch several instances with jax.vmap"
-        )
-    if x.shape[0] < 2:
-        raise ValueError(f"{name} must hold at least 2 samples (got {x.shape[0]})")
-    if not jnp.issubdtype(x.dtype, jnp.inexact):
-        x = x.astype(float)
-    return x
-
-
-def _check_discard(discard, n: int) -> int:
-    """`discard` (initial samples skipped for settling) must be a static int in [0, n - 2]."""
-    try:
-        d = operator.index(discard)
-    except TypeError as exc:
-        raise ValueError(
-            f"discard = {discard!r} is not allowed; allowed: a Python int in [0, {n - 2}]"
-        ) from exc
-    if d < 0 or d > n - 2:
-        raise ValueError(
-            f"discard = {d} is out of range; allowed range: [0, {n - 2}] "
-            f"(the signal has {n} samples and at least 2 must remain)"
-        )
-    return d
-
-
-def _onesided_weights(n: int) -> np.ndarray:
-    """c_k of the one-sided spectrum of an n-point real FFT: 2, except 1 at DC and Nyquist."""
-    c = np.full(n // 2 + 1, 2.0)
-    c[0] = 1.0
-    if n % 2 == 0:
-        c[-1] = 1.0
-    return c
-
-
-def _rfft_freqs(n: int, dt) -> jnp.ndarray:
-    """Frequencies f_k = k / (n dt) [Hz] of an n-point real FFT (dt may be traced)."""
-    return jnp.arange(n // 2 + 1) / (n * dt)
-
-
-def _abs2(z: jnp.ndarray) -> jnp.ndarray:
-    """|z|^2 written as re^2 + im^2 (differentiable everywhere, unlike abs(z)**2 at 0)."""
-    return jnp.real(z) ** 2 + jnp.imag(z) ** 2
-
-
-def _safe_sqrt(x: jnp.ndarray) -> jnp.ndarray:
-    """sqrt with the double-`where` trick: value 0 and gradient 0 (not inf/NaN) at x = 0."""
-    pos = x > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
-
-
+# --------------------------------------------------------------------------- helpers
 def _window(window, nperseg: int) -> jnp.ndarray:
     if isinstance(window, str):
         check_choice("window", window, WINDOWS)
@@ -148,8 +93,8 @@ def _segment_kernel(x, dt, w, step):
     seg = x[idx]
     seg = seg - jnp.mean(seg, axis=1, keepdims=True)
     spec = jnp.fft.rfft(seg * w, axis=1)
-    scale = jnp.asarray(_onesided_weights(nps)) * dt / jnp.sum(w**2)
-    return spec, scale, _rfft_freqs(nps, dt)
+    scale = jnp.asarray(onesided_weights(nps)) * dt / jnp.sum(w**2)
+    return spec, scale, rfft_freqs(nps, dt)
 
 
 # --------------------------------------------------------------------------- public API
@@ -161,10 +106,10 @@ def periodogram(x, dt):
     ``sum(p) * df == mean(x**2)`` (df = 1/(N dt)); no window, no detrending.
     """
     check_positive("dt", dt, "s")
-    x = _as_signal("x", x)
+    x = as_signal("x", x)
     n = x.shape[0]
-    p = jnp.asarray(_onesided_weights(n)) * _abs2(jnp.fft.rfft(x)) * dt / n
-    return _rfft_freqs(n, dt), p
+    p = jnp.asarray(onesided_weights(n)) * abs2(jnp.fft.rfft(x)) * dt / n
+    return rfft_freqs(n, dt), p
 
 
 def welch(x, dt, nperseg, overlap=0.5, window="hann"):
@@ -176,9 +121,9 @@ def welch(x, dt, nperseg, overlap=0.5, window="hann"):
     Returns (f, p): frequencies [Hz], shape (nperseg//2+1,), one-sided PSD [unit^2/Hz].
     """
     check_positive("dt", dt, "s")
-    x = _as_signal("x", x)
+    x = as_signal("x", x)
     spec, scale, f = _segment_spectra(x, dt, nperseg, overlap, window)
-    return f, scale * jnp.mean(_abs2(spec), axis=0)
+    return f, scale * jnp.mean(abs2(spec), axis=0)
 
 
 def cross_spectrum(x, y, dt, nperseg, overlap=0.5, window="hann"):
@@ -187,8 +132,8 @@ def cross_spectrum(x, y, dt, nperseg, overlap=0.5, window="hann"):
     Same arguments as `welch`; x and y must have the same length. Returns (f, p_xy) (complex).
     """
     check_positive("dt", dt, "s")
-    x = _as_signal("x", x)
-    y = _as_signal("y", y)
+    x = as_signal("x", x)
+    y = as_signal("y", y)
     if x.shape != y.shape:
         raise ValueError(f"x and y must have the same shape (got {x.shape} and {y.shape})")
     sx, scale, f = _segment_spectra(x, dt, nperseg, overlap, window)
@@ -202,18 +147,18 @@ def coherence(x, y, dt, nperseg, overlap=0.5, window="hann"):
     Same arguments as `welch`. Returns (f, c): frequencies [Hz] and coherence [-].
     """
     check_positive("dt", dt, "s")
-    x = _as_signal("x", x)
-    y = _as_signal("y", y)
+    x = as_signal("x", x)
+    y = as_signal("y", y)
     if x.shape != y.shape:
         raise ValueError(f"x and y must have the same shape (got {x.shape} and {y.shape})")
     sx, scale, f = _segment_spectra(x, dt, nperseg, overlap, window)
     sy, _, _ = _segment_spectra(y, dt, nperseg, overlap, window)
-    pxx = scale * jnp.mean(_abs2(sx), axis=0)
-    pyy = scale * jnp.mean(_abs2(sy), axis=0)
+    pxx = scale * jnp.mean(abs2(sx), axis=0)
+    pyy = scale * jnp.mean(abs2(sy), axis=0)
     pxy = scale * jnp.mean(jnp.conj(sx) * sy, axis=0)
     den = pxx * pyy
     ok = den > 0
-    return f, jnp.where(ok, _abs2(pxy) / jnp.where(ok, den, 1.0), 0.0)
+    return f, jnp.where(ok, abs2(pxy) / jnp.where(ok, den, 1.0), 0.0)
 
 
 def band_average(f, p, edges):
