@@ -23,7 +23,7 @@ import pytest
 from jax.flatten_util import ravel_pytree
 from scipy.integrate import quad, solve_ivp
 
-from trackjax import stepsize
+from trackjax import replace, stepsize
 from trackjax.hydraulics.realgas import bwr_density, bwr_pressure
 from trackjax.hydraulics.strut import PAPER_AS_WRITTEN, HPSState, HPSUnit
 from trackjax.protocols import Model
@@ -384,7 +384,7 @@ def test_validation_names_field_and_range():
                       ({"gas_model": "van_der_waals"}, "unit.gas_model.*polytropic, thermal"),
                       ({"oil_column": 1}, "unit.oil_column")):
         with pytest.raises(ValueError, match=match):
-            HPSUnit(**kw).validate()
+            HPSUnit(**kw)  # validated on construction
     with pytest.raises(ValueError, match="unit.oil_bulk_modulus"):
         inplane_preset("han2017_vehicle", overrides={"suspension.unit.oil_bulk_modulus": -1.0})
 
@@ -500,6 +500,46 @@ def test_vehicle_agrees_with_solve_ivp(vehicle):
     err = np.max(np.abs(ours - ref.y.T), axis=0)[keep] / span[keep]
     assert np.max(err) < 1e-3, err  # as the paper-mode vehicle (tests/test_inplane.py)
     assert float(np.max(np.abs(sol.ys.tube_flow))) > 1e-4  # the oil really moves
+
+
+def test_per_station_units(vehicle):
+    """HPSUnit fields as (6,) arrays, one unit per station (what design studies put in
+    p0 and d): elementwise validation naming the bad value, the scalar unit's vehicle when
+    all entries are equal (broadcasting, 1e-12), and per-station sensitivities of the
+    static pitch whose sum is the uniform one (central differences)."""
+    six = lambda v: jnp.full(6, v, dtype=jnp.float64)
+    paths = {"suspension.unit.p0": six(6.8e6), "suspension.unit.tube_diameter": six(6e-3)}
+    pv = replace(vehicle, paths)
+    assert pv.suspension.unit.p0.shape == (6,)
+    with pytest.raises(ValueError, match=r"unit.p0 = .*50000.* must exceed p_atm"):
+        replace(pv, {"suspension.unit.p0[3]": 5e4})
+    with pytest.raises(ValueError, match=r"unit.tube_diameter = .*0\. .*allowed range: > 0"):
+        replace(pv, {"suspension.unit.tube_diameter[2]": 0.0})
+    with pytest.raises(ValueError, match=r"unit.stroke_max = .*0\.3.*gas volume"):
+        replace(pv, {"suspension.unit.stroke_max": six(0.17).at[5].set(0.3)})
+    q_of = _veh_inputs(vehicle)
+    q, qd = q_of(0.5 * VEH_DT * np.arange(2 * VEH_N + 1))
+    u = RoadInput(jnp.asarray(q), jnp.asarray(qd))
+    (sol, prep), (sol_v, prep_v) = _veh_run(vehicle, u), _veh_run(pv, u)
+    for a, b in zip(jax.tree_util.tree_leaves(prep.static),
+                    jax.tree_util.tree_leaves(prep_v.static), strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15)
+    for key in ("stroke", "wheel_force_dyn", "gas_pressure", "hull_acc"):
+        a, b = np.asarray(sol.out[key]), np.asarray(sol_v.out[key])
+        assert np.max(np.abs(a - b)) <= 1e-10 * np.ptp(a), key
+
+    def pitch(p0):
+        st = MODEL.prepare(replace(pv, {"suspension.unit.p0": p0})).static
+        return st.theta, st.theta
+
+    jac_pitch = jax.jit(jax.jacfwd(pitch, has_aux=True))
+    jac, theta = jac_pitch(six(6.8e6))
+    assert float(theta) == pytest.approx(float(prep.static.theta), rel=1e-12)
+    assert jac[0] > 0 > jac[-1]  # a stiffer front unit lifts the nose, a stiffer rear drops it
+    h = 1e-6
+    fd = (float(jac_pitch(six(6.8e6 * (1 + h)))[1])
+          - float(jac_pitch(six(6.8e6 * (1 - h)))[1])) / (2 * h * 6.8e6)
+    assert float(jnp.sum(jac)) == pytest.approx(fd, rel=1e-6)
 
 
 def test_vehicle_float32_finite_and_close(vehicle):

@@ -141,8 +141,33 @@ def test_consistent_strut_power_balance():
     ],
 )
 def test_unit_rejects_bad_input(cls, field, value, match):
-    with pytest.raises(ValueError, match=match):
-        dataclasses.replace(cls(), **{field: value}).validate()
+    with pytest.raises(ValueError, match=match):  # validated on construction
+        dataclasses.replace(cls(), **{field: value})
+
+
+def test_linearisation_strokes_of_every_strut():
+    """The strokes trackjax.stepsize linearises at: 2 smoothing widths past each stop."""
+    u = HPSUnit()
+    assert u.linearisation_strokes() == {"bump stop": 0.17 + 2e-3, "rebound stop": -2e-3}
+    c = quarter_car_preset(strut="consistent").strut
+    ends = c.linearisation_strokes()
+    assert ends["bump stop"] == c.stroke_max + 2 * c.stop_width
+    assert ends["rebound stop"] == -2 * c.stop_width
+    m = quarter_car_preset(strut="model1").strut
+    assert m.linearisation_strokes() == {"bump stop": m.stop_bump + 2 * m.stop_width,
+                                         "rebound stop": -m.stop_rebound - 2 * m.stop_width}
+    assert dataclasses.replace(m, end_stops=False).linearisation_strokes() == {}
+
+
+def test_struts_validate_array_fields_elementwise():
+    s = quarter_car_preset(strut="consistent").strut
+    two = dataclasses.replace(s, p0=jnp.asarray([s.p0, 1.2 * s.p0]))
+    np.testing.assert_allclose(two.force(0.05, 0.0)[0], s.force(0.05, 0.0), rtol=1e-15)
+    with pytest.raises(ValueError, match="strut.p0 = .*50000.* must exceed p_atm"):
+        dataclasses.replace(s, p0=jnp.asarray([s.p0, 5e4]))
+    m = quarter_car_preset(strut="model1").strut
+    with pytest.raises(ValueError, match="strut.stop_bump = .*out of range"):
+        dataclasses.replace(m, stop_bump=jnp.asarray([0.05, 0.5]))
 
 
 def test_strut_rejects_bad_areas():

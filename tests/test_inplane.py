@@ -1,4 +1,5 @@
-"""Trailing-arm kinematics, track model and the in-plane vehicle: physics checks.
+"""The in-plane vehicle (trackjax/vehicles/inplane.py): physics checks. (The trailing arm
+and the track model have their own files, tests/test_kinematics.py and test_track.py.)
 
 Compile time dominates this file, so every simulation of one vehicle structure goes
 through one jitted function with one input length (N_STEPS): flat-road, symmetric,
@@ -6,7 +7,6 @@ solve_ivp and finite-difference runs share a compilation.
 """
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +18,7 @@ from scipy.special import spence
 from trackjax import replace
 from trackjax.hydraulics.strut import PAPER_AS_WRITTEN
 from trackjax.metrics import rms
-from trackjax.road import RoadInput, profile_spectral, wheel_inputs
+from trackjax.road import RoadInput, profile_spectral
 from trackjax.simulate import simulate
 from trackjax.vehicles import kinematics as kin
 from trackjax.vehicles import track as trk
@@ -103,115 +103,6 @@ def halfcar():
     return strong(inplane_preset("halfcar_rig"))
 
 
-# ------------------------------------------------------------------- kinematics
-def test_kinematics_against_table2():
-    arm = kin.HAN2017_ARM
-    t2 = kin.HAN2017_TABLE2
-    travel = float(kin.wheel_travel(arm, arm.alpha_bump))
-    assert travel == pytest.approx(0.4 * (math.sin(math.radians(30)) + math.sin(math.radians(28))))
-    assert travel == pytest.approx(t2["design_travel"], rel=0.006)  # 0.3878 vs 0.39 (rounded)
-    stroke = float(kin.stroke_of_angle(arm, arm.alpha_bump))
-    assert stroke == pytest.approx(t2["design_stroke"], rel=0.004)  # documented -0.35 %
-    assert float(kin.stroke_of_angle(arm, arm.alpha_rebound)) == 0.0
-    assert float(kin.cylinder_length(arm, arm.alpha_rebound)) == pytest.approx(0.55, rel=1e-12)
-    # the preset constants are the fit's result, with the documented residuals
-    fitted, res = kin.fit_anchor_geometry()
-    for name in ("crank_phase", "anchor_x", "anchor_y"):
-        assert float(getattr(fitted, name)) == pytest.approx(float(getattr(arm, name)), abs=1e-9)
-    assert res == pytest.approx([-0.00353, -0.00702], abs=2e-5)
-
-
-@jax.jit
-def _rest_gas_force(unit, s):
-    if not unit.has_state:
-        return unit.gas_force(s)
-    return (unit.rest_signals(s)["cylinder_pressure"] - unit.p_atm) * unit.area
-
-
-def _lever_checks(arm, unit, f):
-    h = 1e-6
-    wf = lambda x: kin.lever_ratio(arm, x) * _rest_gas_force(unit, kin.stroke_from_travel(arm, x))
-    return dict(
-        i=kin.lever_ratio(arm, f),
-        i_fd=(kin.stroke_from_travel(arm, f + h) - kin.stroke_from_travel(arm, f - h)) / (2 * h),
-        di=kin.lever_ratio_slope(arm, f),
-        di_fd=(kin.lever_ratio(arm, f + h) - kin.lever_ratio(arm, f - h)) / (2 * h),
-        alpha=kin.angle_from_travel(arm, f),
-        k=kin.equivalent_stiffness(arm, unit, f),
-        k_fd=(wf(f + h) - wf(f - h)) / (2 * h),
-        c=kin.equivalent_damping(arm, unit, f, 0.0),
-        c_ref=kin.lever_ratio(arm, f) ** 2 * unit.damping_force(1e-9) / 1e-9,
-    )
-
-
-def test_lever_ratio_autodiff_fd_and_eq2():
-    arm = kin.HAN2017_ARM
-    unit = inplane_preset("han2017_vehicle").suspension.unit
-    paper = dataclasses.replace(unit, **PAPER_AS_WRITTEN)
-    f = jnp.linspace(0.01, 0.37, 9)
-    # the default unit at rest is isothermal: its quasi-static rate is below the paper's
-    # polytropic (n = 1.3) one, by about the ratio of the exponents near the static stroke
-    k_rest = np.asarray(kin.equivalent_stiffness(arm, unit, f))
-    k_paper = np.asarray(kin.equivalent_stiffness(arm, paper, f))
-    np.testing.assert_allclose(k_rest, np.asarray(_lever_checks(arm, unit, f)["k_fd"]), rtol=1e-6)
-    assert np.all(k_rest < k_paper)
-    unit = paper
-    r = {k: np.asarray(v) for k, v in _lever_checks(arm, unit, f).items()}
-    np.testing.assert_allclose(r["i"], r["i_fd"], rtol=1e-8)
-    np.testing.assert_allclose(r["di"], r["di_fd"], rtol=1e-6)
-    # closed form i = r_s sin(gamma) / (R cos alpha) (numpy, independent code path)
-    alpha = r["alpha"]
-    np.testing.assert_allclose(r["i"], kin._np_stroke_rate(arm, alpha) / (0.4 * np.cos(alpha)),
-                               rtol=1e-12)
-    # eq. 1: k = i^2 k_s + F_s di/df equals d(i F_s)/df; c = i^2 c_d
-    np.testing.assert_allclose(r["k"], r["k_fd"], rtol=1e-6)
-    np.testing.assert_allclose(r["c"], r["c_ref"], rtol=1e-5)
-    tab = kin.kinematics_table([-28, -14, 0, 15, 30])
-    # eq. 2 is exact where the cylinder is horizontal (the static angle, by construction)
-    # and over-estimates by 1/cos(delta) elsewhere
-    assert tab["delta_deg"][1] == pytest.approx(0.0, abs=1e-9)
-    np.testing.assert_allclose(tab["i_eq2"] * np.cos(np.radians(tab["delta_deg"])), tab["i"],
-                               rtol=1e-10)
-    # against the paper's eq. 2 static value implied by eq. 5 (documented -0.70 %)
-    i_star = 0.21 / 0.4 * math.cos(math.radians(-1.0)) / math.cos(math.radians(-14.0))
-    assert tab["i"][1] == pytest.approx(i_star, rel=0.0075)
-    # eq. 5 with our own phase is exact at delta = 0 (first-order expansion about it)
-    assert tab["di_df_eq5_own_phase"][1] == pytest.approx(tab["di_df"][1], rel=2e-3)
-    assert np.all(tab["di_df"] < 0) and np.all(tab["di_df_eq5"] < 0)  # i falls with travel
-    with pytest.raises(ValueError, match="wheel travel f"):
-        kin.angle_from_travel(arm, 0.7)
-
-
-# ------------------------------------------------------------------- track
-def test_track_pieces():
-    tr = inplane_preset("han2017_vehicle").track
-    x = jnp.asarray([1.95, 1.17, 0.39, -0.39, -1.17, -1.95])
-    f = jnp.asarray([0.08, 0.095, 0.07, 0.09, 0.1, 0.085])
-    length, grad = trk.loop_length_gradient(tr, x, f)
-    np.testing.assert_allclose(grad, jax.grad(lambda ff: trk.loop_length(tr, x, ff))(f),
-                               rtol=1e-12)
-    assert float(trk.static_tension(tr)) == pytest.approx(6.2e6 * 2.0e-3)
-    assert 0.0 < float(trk.tension(tr, -0.2, 0.0)) < 1.0  # slack: softplus keeps T > 0
-    const = trk.constant_tension(tr)
-    assert float(trk.tension(const, 0.05, 3.0)) == pytest.approx(39e3, rel=1e-12)
-    # the shoe-pitch filter removes a wavelength equal to its window, keeps a constant
-    dx = 0.01
-    xs = dx * np.arange(2001)
-    z = 0.02 * np.sin(2 * np.pi * xs / 0.15) + 0.01
-    zf = trk.filter_profile(jnp.asarray(z), dx, 0.14)  # window 15 samples = 0.15 m
-    np.testing.assert_allclose(zf[20:-20], 0.01, atol=1e-12)
-    p = inplane_preset("han2017_vehicle")
-    z = jnp.asarray(0.03 * np.sin(2 * np.pi * xs / 0.9) + 0.01 * np.sin(2 * np.pi * xs / 0.1))
-    u = inplane_inputs(p, z, dx, 8.0, DT, 100)
-    assert u.q.shape == (201, 6)
-    zf = trk.filter_profile(z, dx, 0.15)
-    ref = wheel_inputs(zf, dx, 8.0, DT, 100, offsets=tuple(1.95 - np.asarray(p.stations)))
-    np.testing.assert_allclose(u.q, ref.q, rtol=1e-12)
-    cp = p.contact
-    assert float(trk.contact_force(cp, -0.05, -1.0)) == pytest.approx(0.0, abs=1e-12)  # lift-off
-    assert float(trk.track_gap(cp, -0.01)) == pytest.approx(0.01, rel=1e-9)
-
-
 # ------------------------------------------------------------------- static equilibrium
 def test_halfcar_static_hand_calculation(halfcar):
     p = halfcar
@@ -257,7 +148,7 @@ def _lossless(hps):
     return replace(p, {
         "contact.pad_damping": f64(0.0),
         "track.tensioner_damping": f64(0.0),
-    }).validate()
+    })
 
 
 def _energy(p, y, l_st):
@@ -304,7 +195,7 @@ def test_symmetric_vehicle_uniform_input_has_no_pitch(hps, halfcar):
     sym = replace(hps, {
         "track.rear_span_dx": f64(0.75),
         "track.rear_span_dy": f64(0.35),
-    }).validate()
+    })
     q, qd = smooth_q(T_GRID, np.zeros(6))
     sol = _run(sym, _inputs(q, qd))
     assert float(jnp.max(jnp.abs(sol.out["pitch"]))) < 1e-11
@@ -416,6 +307,32 @@ def test_vmap_over_road_seeds_equals_loop(halfcar):
     np.testing.assert_allclose(batched, looped, rtol=1e-10)
     assert np.all(batched[:, 2] > 1e-4)
     assert len({round(float(v), 12) for v in batched[:, 2]}) == 3  # the seeds differ
+
+
+# ------------------------------------------------------------------- contracts
+def test_suspensions_satisfy_the_protocol(hps, halfcar):
+    """Every suspension the model takes is a trackjax.protocols.Suspension; the members
+    the model asks for (has_state, signals, linearisation_travels) need no type probing."""
+    from trackjax.protocols import Suspension
+    from trackjax.vehicles.inplane import InplanePrepared
+    from trackjax.vehicles.suspension import RotaryArm, TorsionBar
+
+    bar = TorsionBar(6360.0, RotaryArm(0.3, -0.7, 0.35))
+    for sus in (hps.suspension, halfcar.suspension, bar):
+        assert isinstance(sus, Suspension)
+    for sus in (halfcar.suspension, bar):
+        assert not sus.has_state and sus.linearisation_travels() == {}
+        assert sus.signals(f64(0.01), f64(0.0)) == {}
+    assert MODEL.linearisation_states(InplanePrepared(halfcar, None), None) == {}
+    # HPS: the travels put the (stateless) unit 2 stop widths past each stop
+    sus = hps.suspension
+    assert not sus.has_state and set(sus.signals(f64(0.1), f64(0.0))) == {
+        "cylinder_pressure", "gas_pressure", "tube_flow"}
+    travels = sus.linearisation_travels()
+    w = float(sus.unit.stop_width)
+    assert float(sus.stroke(travels["bump stop"])) == pytest.approx(
+        float(sus.unit.stroke_max) + 2 * w, abs=1e-8)
+    assert float(sus.stroke(travels["rebound stop"])) == pytest.approx(-2 * w, abs=1e-8)
 
 
 # ------------------------------------------------------------------- validation

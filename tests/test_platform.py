@@ -1,11 +1,11 @@
 """2S1 platform (seed 002): sharing with the in-plane model, no roll under symmetric input,
-static equilibrium by hand, spring-pack hysteresis energy, gradients, validation, solve_ivp.
+static equilibrium by hand, gradients through the hysteresis, validation, solve_ivp. (The
+suspension elements themselves: tests/test_suspension.py.)
 
 Sizes are tiny (compile time dominates): every run is < 1 s of simulated time.
 """
 
 import dataclasses
-import math
 
 import jax
 import jax.flatten_util
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from trackjax.papers import seed002
 from trackjax.road import RoadInput, triangular_obstacle_profile, wheel_inputs
 from trackjax.simulate import simulate
-from trackjax.studies import seed002
 from trackjax.vehicles.inplane import InplaneModel, InplaneParams
 from trackjax.vehicles.platform import (
     PLATFORM_CONFIGS,
@@ -31,7 +31,6 @@ from trackjax.vehicles.suspension import (
     SpringPack,
     TorsionBar,
     WheelDamper,
-    dahl_loop_energy,
 )
 
 _ARM = RotaryArm(0.30, -40.0 * DEG, 20.0 * DEG)
@@ -70,7 +69,7 @@ def _small(config="second_modernised", kinds=("pack", "bar", "pack"), dampers=Tr
     springs = tuple(_PACK if k == "pack" else bar for k in kinds)
     damp = (_DAMPER, None, _DAMPER) if dampers else (None,) * 3
     return dataclasses.replace(p, stations=p.stations[::3],
-                               axles=AxleSet.from_elements(springs, damp)).validate()
+                               axles=AxleSet.from_elements(springs, damp))
 
 
 def _kicked(p, vz=0.15, vphi=0.08, vtheta=-0.05):
@@ -103,7 +102,7 @@ def test_symmetric_obstacle_no_roll_and_equals_inplane():
                        suspension=TorsionBar(p.axles.spring.spring_stiffness[0].item(), _ARM),
                        contact=p.contact, track=p.track, sides=2)
     ui = wheel_inputs(z, 0.002, v, DT, n, offsets=tuple(x[0] - x))
-    isol = jax.jit(lambda pp, uu: simulate(InplaneModel(), pp, uu, DT))(ip.validate(), ui)
+    isol = jax.jit(lambda pp, uu: simulate(InplaneModel(), pp, uu, DT))(ip, ui)
     assert float(jnp.max(jnp.abs(out["pitch_rate"]))) > 1e-3  # the obstacle was hit
     assert float(jnp.max(jnp.abs(out["roll_rate"]))) < 1e-12
     assert float(jnp.max(jnp.abs(out["roll"]))) < 1e-14
@@ -141,48 +140,7 @@ def test_static_equilibrium_by_hand(config):
     assert np.all(load > 0.0)
 
 
-# ------------------------------------------------------------------ hysteresis
-def _pack(**kw):
-    arm = RotaryArm(0.3, -40 * DEG, 20 * DEG)
-    base = dict(spring_stiffness=1000.0, spring_friction=20.0, transition_angle=0.5 * DEG,
-                arm=arm, rate_width=1e-3)
-    return SpringPack(**(base | kw)).validate()
-
-
-def _loop_energy(pack, amp, w, a_m=-25 * DEG):
-    """Work of the pack torque over the 4th cycle of alpha = a_m + A sin(w t), integrated
-    by solve_ivp (DOP853), independent of our RK4; the backbone's work per cycle is 0."""
-    arm = pack.arm
-    rate = jax.jit(lambda f, fd, h: pack.hysteresis_rate(f, fd, h))
-
-    def rhs(t, y):
-        a, ad = a_m + amp * np.sin(w * t), amp * w * np.cos(w * t)
-        f = arm.arm_length * (np.sin(a) - np.sin(arm.alpha_rebound))
-        fd = arm.arm_length * np.cos(a) * ad
-        return [float(rate(f, fd, y[0])), y[0] * ad]  # h and the work integral of h dalpha
-
-    period = 2 * math.pi / w
-    sol = solve_ivp(rhs, (0, 4 * period), [0.0, 0.0], method="DOP853", rtol=1e-10,
-                    atol=1e-10, dense_output=True)
-    return sol.sol(4 * period)[1] - sol.sol(3 * period)[1]
-
-
-@pytest.mark.parametrize("amp_deg", [1.0, 4.0])
-def test_pack_hysteresis_energy_per_cycle(amp_deg):
-    """The loop energy converges to the closed-form Dahl value as the rate width -> 0 (the
-    tanh form of |alpha'| acts only near the reversals: error ~ omega_eps^2), and the closed
-    form lies below the Coulomb value 4 M_c A by at most alpha_c/A."""
-    amp, w = amp_deg * DEG, 2 * math.pi * 1.5
-    pack = _pack(rate_width=1e-3)
-    e_ref = dahl_loop_energy(amp, pack.friction_torque, pack.transition_angle)
-    err = abs(_loop_energy(pack, amp, w) / e_ref - 1.0)
-    err_coarse = abs(_loop_energy(_pack(rate_width=1e-2), amp, w) / e_ref - 1.0)
-    assert err < 1e-4
-    assert err < 0.05 * err_coarse  # converging (quadratically: ~0.01)
-    coulomb = 4 * pack.friction_torque * amp
-    assert e_ref < coulomb and (coulomb - e_ref) / coulomb < pack.transition_angle / amp
-
-
+# ------------------------------------------------------------------ gradients
 def test_gradients_through_hysteresis_match_finite_differences():
     """Platform level: d(objective)/d(pack friction) by forward mode through the static
     solve and 0.3 s of kicked motion with slipping packs, against central differences
@@ -208,68 +166,24 @@ def test_gradients_through_hysteresis_match_finite_differences():
     np.testing.assert_allclose(grad, fd, rtol=1e-5)
 
 
-def test_reverse_mode_through_the_pack_loop():
-    """Element level, reverse mode: jax.grad of the RK4 loop energy with respect to the
-    friction torque and pre-sliding angle equals the closed form's derivative."""
-    amp, w, n = 2.0 * DEG, 2 * math.pi * 1.5, 4000
-    dt = 4 * (2 * math.pi / w) / n
-    t = dt * np.arange(n + 1)
-
-    def energy(theta):
-        pack = dataclasses.replace(_pack(rate_width=1e-6), spring_friction=theta[0],
-                                   transition_angle=theta[1])
-        arm = pack.arm
-        a = -25 * DEG + amp * jnp.sin(w * t)
-        ad = amp * w * jnp.cos(w * t)
-        f = arm.arm_length * (jnp.sin(a) - jnp.sin(arm.alpha_rebound))
-        fd = arm.arm_length * jnp.cos(a) * ad
-
-        def step(carry, k):  # Heun on h, trapezoid on the work (last cycle only)
-            h, e = carry
-            k1 = pack.hysteresis_rate(f[k], fd[k], h)
-            k2 = pack.hysteresis_rate(f[k + 1], fd[k + 1], h + dt * k1)
-            h1 = h + 0.5 * dt * (k1 + k2)
-            last = (k >= 3 * n // 4).astype(h.dtype)
-            return (h1, e + last * 0.5 * (h * ad[k] + h1 * ad[k + 1]) * dt), None
-
-        (_, e), _ = jax.lax.scan(step, (jnp.zeros(()), jnp.zeros(())), jnp.arange(n))
-        return e
-
-    th = jnp.array([20.0, 0.5 * DEG])
-    g = np.asarray(jax.jit(jax.grad(energy))(th))
-    ref = lambda x: dahl_loop_energy(amp, 15 * x[0], x[1])
-    for k in range(2):
-        h = np.zeros(2)
-        h[k] = 1e-5 * float(th[k])
-        fd = (ref(np.asarray(th) + h) - ref(np.asarray(th) - h)) / (2 * h[k])
-        np.testing.assert_allclose(g[k], fd, rtol=2e-3)
-
-
 # ------------------------------------------------------------------ validation
 def test_bad_configuration_inputs_rejected(tmp_path):
     with pytest.raises(ValueError, match="config = 'turbo'.*allowed: basic"):
         platform_preset("turbo")
     p = platform_preset("basic")
     with pytest.raises(ValueError, match="axles has 3 entries; allowed: 7"):
-        dataclasses.replace(p, axles=_small().axles).validate()
+        dataclasses.replace(p, axles=_small().axles)
     with pytest.raises(ValueError, match=r"springs\[2\] is a WheelDamper"):
         AxleSet.from_elements((_PACK, _PACK, _DAMPER), (None,) * 3)
     with pytest.raises(ValueError, match="two tuples of equal length"):
         AxleSet.from_elements((_PACK, _PACK), (None,) * 3)
     with pytest.raises(ValueError, match="stations.*strictly decreasing"):
-        dataclasses.replace(p, stations=p.stations[::-1]).validate()
+        dataclasses.replace(p, stations=p.stations[::-1])
     with pytest.raises(ValueError, match="track_gauge = -1.0 m.*> 0"):
-        dataclasses.replace(p, track_gauge=-1.0).validate()
-    with pytest.raises(ValueError, match="spring_friction = -1.0 N m.*>= 0"):
-        _pack(spring_friction=-1.0)
-    with pytest.raises(ValueError, match="n_springs = 0"):
-        _pack(n_springs=0)
-    with pytest.raises(ValueError, match="stiffness = 0.0 N m/rad"):
-        TorsionBar(0.0, _ARM).validate()
-    with pytest.raises(ValueError, match="arm.alpha_bump.*out of range"):
-        RotaryArm(0.3, 0.2, 0.1).validate()
-    with pytest.raises(ValueError, match="knee_velocity = 0.0 m/s"):
-        WheelDamper(1e4, 1e3, 0.0).validate()
+        dataclasses.replace(p, track_gauge=-1.0)
+    with pytest.raises(ValueError, match=r"spring_stiffness = .*-1\."):
+        dataclasses.replace(p.axles, spring=dataclasses.replace(
+            p.axles.spring, spring_stiffness=p.axles.spring.spring_stiffness.at[2].set(-1.0)))
     from trackjax.presets import PRESET_DIR
 
     text = (PRESET_DIR / "seed002_2s1.toml").read_text()

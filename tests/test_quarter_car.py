@@ -291,6 +291,22 @@ def test_quarter_car_rejects_bad_parameters(field, value):
         quarter_car_preset(strut="model2", **{field: value})
 
 
+@pytest.mark.parametrize("kind", ["model1", "consistent"])
+def test_linearisation_states_press_the_strut_onto_its_stops(kind):
+    """The states trackjax.stepsize linearises at: the strut's linearisation_strokes(),
+    body at rest, axle moved; none for a strut without stops."""
+    p = quarter_car_preset(strut=kind)
+    prep = MODEL.prepare(p)
+    y0 = QuarterCarState(*(jnp.zeros(()) for _ in range(4)))
+    states = MODEL.linearisation_states(prep, y0)
+    ends = p.strut.linearisation_strokes()
+    assert set(states) == {"bump stop", "rebound stop"} == set(ends)
+    for label, y in states.items():
+        assert float(prep[1] + y.z_a - y.z_b) == pytest.approx(float(ends[label]), abs=1e-15)
+    free = quarter_car_preset(strut="model1", end_stops=False)
+    assert MODEL.linearisation_states(MODEL.prepare(free), y0) == {}
+
+
 def test_unknown_preset_and_strut():
     with pytest.raises(ValueError, match="preset"):
         quarter_car_preset(name="no_such_truck")

@@ -62,13 +62,20 @@ class Model(Protocol):
 @runtime_checkable
 class Strut(Protocol):
     """A strut between body and axle of the quarter car (trackjax.hydraulics.strut):
-    ``force(stroke, velocity)`` [N] on the body (stroke: compression positive [m]),
-    ``uses_gravity``: True if the force holds the static load (absolute model), False for
-    a deviation model written about the static equilibrium; ``max_compression()`` [m]."""
+    ``force(stroke, velocity)`` [N] on the body (stroke: compression positive [m]);
+    ``uses_gravity``: True if the force holds the static load (an absolute model, which
+    then also has ``stroke_max`` [m], the upper end of the static-equilibrium bracket),
+    False for a deviation model written about the static equilibrium;
+    ``linearisation_strokes()`` -> {label: stroke [m]}: strokes at which
+    trackjax.stepsize linearises besides the static one (e.g. pressed onto each end stop;
+    ``{}`` for a strut without stops)."""
 
-    uses_gravity: bool
+    @property
+    def uses_gravity(self) -> bool: ...
 
     def force(self, stroke: jax.Array, velocity: jax.Array) -> jax.Array: ...
+
+    def linearisation_strokes(self) -> dict: ...
 
 
 @runtime_checkable
@@ -86,8 +93,17 @@ class Unit(Protocol):
 class Suspension(Protocol):
     """What a vehicle wheel sees of its suspension (trackjax.vehicles.inplane /
     platform): ``stroke(f)`` [m] of wheel travel f [m], ``wheel_force(f, fdot)`` [N]
-    at the wheel, ``stroke_rate(f, fdot)`` [m/s], and ``travel_guess(load)`` [m], the
-    start of the static solve for a wheel load [N]."""
+    at the wheel, ``stroke_rate(f, fdot)`` [m/s], ``travel_guess(load)`` [m], the start
+    of the static solve for a wheel load [N]; ``has_state``: True if the suspension
+    carries internal (hydraulic) states, which it then integrates through
+    ``rest_wheel_force(f)`` and ``wheel_force_state(h, f, fdot)``; ``rest_state(f)``:
+    those states at rest (None without states); ``signals(f, fdot)`` -> dict of extra
+    named outputs; ``linearisation_travels()`` -> {label: travel [m]} for
+    trackjax.stepsize (``{}`` without stops). trackjax.vehicles.suspension.
+    StatelessSuspension gives the defaults of a suspension without states."""
+
+    @property
+    def has_state(self) -> bool: ...
 
     def stroke(self, f: jax.Array) -> jax.Array: ...
 
@@ -96,6 +112,12 @@ class Suspension(Protocol):
     def stroke_rate(self, f: jax.Array, fdot: jax.Array) -> jax.Array: ...
 
     def travel_guess(self, load: jax.Array) -> jax.Array: ...
+
+    def rest_state(self, f: jax.Array) -> PyTree: ...
+
+    def signals(self, f: jax.Array, fdot: jax.Array) -> dict: ...
+
+    def linearisation_travels(self) -> dict: ...
 
 
 @runtime_checkable

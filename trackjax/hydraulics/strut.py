@@ -72,7 +72,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax import lax
+import numpy as np
 
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
@@ -82,6 +82,7 @@ from trackjax.hydraulics.realgas import bwr_density, bwr_pressure, real_gas_temp
 from trackjax.hydraulics.restriction import inertance, orifice_dp, tube_area, tube_dp
 from trackjax.hydraulics.smooth import safe_pow, softplus
 from trackjax.hydraulics.stops import end_stop_force
+from trackjax.solvers import newton_implicit_elementwise
 
 __all__ = ["Seed003Strut", "ConsistentStrut", "HPSUnit", "HPSState", "GAS_MODELS",
            "PAPER_AS_WRITTEN", "check_polytropic_exponent"]
@@ -124,8 +125,8 @@ class Seed003Strut:
     stop_stiffness: float = 2.0e7
     stop_damping: float = 2.0e4
     stop_width: float = 5.0e-4
-    model: int = static_field(1)
-    end_stops: bool = static_field(True)
+    model: int = static_field(default=1)
+    end_stops: bool = static_field(default=True)
 
     uses_gravity = False  # eqs. 15-16 are written about the static equilibrium
 
@@ -142,14 +143,25 @@ class Seed003Strut:
             check_positive(f"strut.{name}", getattr(self, name), "m")
         for name in ("stop_stiffness", "stop_damping"):
             check_nonnegative(f"strut.{name}", getattr(self, name))
-        check_range("strut.stop_bump", self.stop_bump, 0.0, float(self.max_compression()),
-                    "m", lo_open=True, hi_open=True)
-        if float(self.a1) <= float(self.a2):
+        check_positive("strut.stop_bump", self.stop_bump, "m")
+        s_max = np.asarray(self.v0) / np.asarray(self.a3)
+        if np.any(np.asarray(self.stop_bump) >= s_max):
+            raise ValueError(f"strut.stop_bump = {self.stop_bump!r} m is out of range; allowed "
+                             f"range: (0, v0/a3 = {s_max!r}) m (the gas volume must stay > 0)")
+        if np.any(np.asarray(self.a1) <= np.asarray(self.a2)):
             raise ValueError(
                 f"strut.a1 = {self.a1} must exceed the rod area strut.a2 = {self.a2} "
                 "(annulus area a1 - a2 > 0)"
             )
         return self
+
+    def linearisation_strokes(self) -> dict:
+        """Strokes 2 smoothing widths past each end stop [m] (where trackjax.stepsize
+        linearises besides the static equilibrium); {} without stops."""
+        if not self.end_stops:
+            return {}
+        return {"bump stop": self.stop_bump + 2 * self.stop_width,
+                "rebound stop": -self.stop_rebound - 2 * self.stop_width}
 
     def damping_coefficient(self):
         """Quadratic damping coefficient c2 with F_damp = -c2 |z'| z' [N s^2/m^2]."""
@@ -221,7 +233,7 @@ class ConsistentStrut:
     c_viscous: float = 0.0
     friction_width: float = 1.0e-3
     p_atm: float = P_ATM
-    rod_orifice: bool = static_field(False)
+    rod_orifice: bool = static_field(default=False)
 
     uses_gravity = True
 
@@ -233,20 +245,27 @@ class ConsistentStrut:
             check_nonnegative(f"strut.{name}", getattr(self, name))
         check_range("strut.cd", self.cd, 0.0, 1.0, lo_open=True)
         check_polytropic_exponent(self.n)
-        if float(self.a1) <= float(self.a2):
+        if np.any(np.asarray(self.a1) <= np.asarray(self.a2)):
             raise ValueError(f"strut.a1 = {self.a1} must exceed strut.a2 = {self.a2}")
-        if float(self.p0) <= float(self.p_atm):
+        if np.any(np.asarray(self.p0) <= np.asarray(self.p_atm)):
             raise ValueError(
                 f"strut.p0 = {self.p0} Pa is an absolute charge pressure and must exceed "
                 f"p_atm = {self.p_atm} Pa"
             )
-        vmax = float(self.v0) / float(self.a2)
-        if float(self.stroke_max) >= vmax:
+        vmax = np.asarray(self.v0) / np.asarray(self.a2)
+        if np.any(np.asarray(self.stroke_max) >= vmax):
             raise ValueError(
                 f"strut.stroke_max = {self.stroke_max} m leaves no gas volume: allowed range "
-                f"(0, {vmax:.4g}) m (v0/a2); the bump stop must engage before V reaches 0"
+                f"(0, {np.array2string(vmax, precision=4)}) m (v0/a2); the bump stop must "
+                "engage before V reaches 0"
             )
         return self
+
+    def linearisation_strokes(self) -> dict:
+        """Strokes 2 smoothing widths past the bump stop (stroke_max) and the rebound
+        stop (0) [m], where trackjax.stepsize linearises besides the static equilibrium."""
+        return {"bump stop": self.stroke_max + 2 * self.stop_width,
+                "rebound stop": -2 * self.stop_width}
 
     def gas_volume(self, stroke):
         return self.v0 - self.a2 * stroke
@@ -269,6 +288,10 @@ class ConsistentStrut:
 
 
 GAS_MODELS = ("polytropic", "thermal", "thermal_real")
+REST_NEWTON_STEPS = 8
+"""Newton steps of :meth:`HPSUnit.rest_state` before its differentiable step: 4 converge
+to ~1e-16 at the static strokes, but past the bump stop (s = 0.19 m, p_g ~ 86 MPa) 4 leave
+0.4 % and 8 converge (the lever-ratio checks up to f = 0.37 m, tests/test_kinematics.py)."""
 PAPER_AS_WRITTEN = {"oil_column": False, "cavitation": False, "gas_model": "polytropic"}
 
 
@@ -341,9 +364,10 @@ class HPSUnit:
 
     Rest (``rest_state``): Q = 0, T = T_w, and dV solves p_c(dV) = p_g(V_g(s, dV), T_w),
     monotone in dV (slope beta/V_c + n p_g/V_g > 0): Newton from the incompressible
-    guess, ``_REST_NEWTON`` steps under stop_gradient, then one live step, which carries
-    the implicit derivative (as inplane._solve_static). With the thermal gas the unit at
-    rest is isothermal at T_w (p_g = p0 V0 T_w/(V_g T0)), not polytropic from the charge.
+    guess, ``REST_NEWTON_STEPS`` steps under stop_gradient, then one live step, which
+    carries the implicit derivative (trackjax.solvers.newton_implicit_elementwise). With
+    the thermal gas the unit at rest is isothermal at T_w (p_g = p0 V0 T_w/(V_g T0)), not
+    polytropic from the charge.
 
     Energy (tests/test_hps_dynamics.py): F s' = d/dt[E_gas + E_oil + I Q^2/2] + dp_tube Q
     + heat to the wall - (F_f + F_stop) s', E_oil = int (p_c - p_atm) d(dV), E_gas = U +
@@ -422,9 +446,9 @@ class HPSUnit:
     gas_gamma: float = 1.4
     wall_temperature: float = 293.15
     charge_temperature: float = 293.15
-    oil_column: bool = static_field(True)
-    cavitation: bool = static_field(True)
-    gas_model: str = static_field("thermal")
+    oil_column: bool = static_field(default=True)
+    cavitation: bool = static_field(default=True)
+    gas_model: str = static_field(default="thermal")
 
     uses_gravity = True
 
@@ -443,23 +467,32 @@ class HPSUnit:
         check_range("unit.oil_bulk_modulus", self.oil_bulk_modulus, 1e7, 1e13, "Pa")
         check_range("unit.cylinder_oil_volume", self.cylinder_oil_volume, 0.0, 1.0, "m^3",
                     lo_open=True)
-        check_range("unit.cavitation_pressure", self.cavitation_pressure, 0.0,
-                    float(self.p_atm), "Pa", lo_open=True, hi_open=True)
+        check_positive("unit.cavitation_pressure", self.cavitation_pressure, "Pa")
+        if np.any(np.asarray(self.cavitation_pressure) >= np.asarray(self.p_atm)):
+            raise ValueError(f"unit.cavitation_pressure = {self.cavitation_pressure!r} Pa is out "
+                             f"of range; allowed range: (0, p_atm = {self.p_atm!r}) Pa")
         for name in ("wall_temperature", "charge_temperature"):
             check_range(f"unit.{name}", getattr(self, name), 200.0, 500.0, "K")
         for name in ("oil_column", "cavitation"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"unit.{name} = {getattr(self, name)!r}; allowed: True or False")
         check_choice("unit.gas_model", self.gas_model, GAS_MODELS)
-        if float(self.p0) <= float(self.p_atm):
+        if np.any(np.asarray(self.p0) <= np.asarray(self.p_atm)):
             raise ValueError(f"unit.p0 = {self.p0} Pa (absolute) must exceed p_atm = {self.p_atm}")
-        vmax = float(self.v0) / float(self.area)
-        if float(self.stroke_max) >= vmax:
+        vmax = np.asarray(self.v0) / np.asarray(self.area)
+        if np.any(np.asarray(self.stroke_max) >= vmax):
             raise ValueError(
                 f"unit.stroke_max = {self.stroke_max} m leaves no gas volume: allowed range "
-                f"(0, {vmax:.4g}) m (v0/area); the bump stop must engage before V reaches 0"
+                f"(0, {np.array2string(vmax, precision=4)}) m (v0/area); the bump stop must "
+                "engage before V reaches 0"
             )
         return self
+
+    def linearisation_strokes(self) -> dict:
+        """Strokes 2 smoothing widths past the bump stop (stroke_max) and the rebound
+        stop (0) [m], where trackjax.stepsize linearises besides the static equilibrium."""
+        return {"bump stop": self.stroke_max + 2 * self.stop_width,
+                "rebound stop": -2 * self.stop_width}
 
     # ------------------------------------------------------------- stateless (paper)
     def gas_pressure(self, stroke):
@@ -587,24 +620,17 @@ class HPSUnit:
         if not self.oil_column:
             return HPSState(temp=temp)
 
-        def resid(u, s, dv):
+        def resid(us, dv):
+            u, s = us
             p_lin = u._linear_pressure(dv)
             p_c = u.cavitation_floor(p_lin) if u.cavitation else p_lin
             x = u.area * s - (dv - u.dvol_ref())
             return p_c - u.gas_state_pressure(u.v0 - x, temp)
 
-        u_ng, s_ng = lax.stop_gradient(self), lax.stop_gradient(stroke)
-
-        def newton(dv):
-            r, slope = jax.jvp(lambda d: resid(u_ng, s_ng, d), (dv,), (jnp.ones_like(dv),))
-            return dv - r / slope, slope
-
-        p_inc = u_ng.gas_state_pressure(u_ng.v0 - u_ng.area * s_ng, temp)
-        dv = (p_inc - u_ng.p_atm) * u_ng.cylinder_oil_volume / u_ng.oil_bulk_modulus
-        for _ in range(_REST_NEWTON):
-            dv, slope = newton(dv)
-        dv, slope = lax.stop_gradient(dv), lax.stop_gradient(slope)
-        dv = dv - resid(self, stroke, dv) / slope
+        # start: the incompressible-oil value (gas at the stroke's volume, dV from it)
+        p_inc = self.gas_state_pressure(self.v0 - self.area * stroke, temp)
+        dv0 = (p_inc - self.p_atm) * self.cylinder_oil_volume / self.oil_bulk_modulus
+        dv = newton_implicit_elementwise(resid, (self, stroke), dv0, REST_NEWTON_STEPS)
         return HPSState(dvol=dv, flow=jnp.zeros_like(dv), temp=temp)
 
     def rest_force(self, stroke):
@@ -617,8 +643,4 @@ class HPSUnit:
         stroke = jnp.asarray(stroke)
         return self.evaluate(self.rest_state(stroke), stroke, jnp.zeros_like(stroke))[2]
 
-
-_REST_NEWTON = 8  # Newton steps of rest_state without gradient: 4 converge to ~1e-16 at
-# the static strokes, but past the bump stop (s = 0.19 m, p_g ~ 86 MPa) 4 leave 0.4 % and
-# 8 converge (tests/test_inplane.py, lever checks up to f = 0.37 m)
 

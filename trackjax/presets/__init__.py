@@ -1,23 +1,24 @@
 """Parameter presets (TOML, SI units), named after their source.
 
 ``load_preset(name)`` reads ``trackjax/presets/<name>.toml`` (or a path) into a dict;
-the model-specific constructors (e.g. :func:`quarter_car_preset`) turn it into validated
-parameter pytrees.
+``parameter_table(table)`` is one of its tables without the annotation entries; the
+model-specific constructors (e.g. trackjax.vehicles.quarter_car.quarter_car_preset) turn
+them into parameter pytrees, which validate themselves on construction.
 """
 
 from __future__ import annotations
 
-import sys
+import tomllib
 from pathlib import Path
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 PRESET_DIR = Path(__file__).resolve().parent
 
-__all__ = ["available_presets", "load_preset", "PRESET_DIR"]
+__all__ = ["available_presets", "load_preset", "parameter_table", "PRESET_DIR",
+           "ANNOTATION_KEYS"]
+
+ANNOTATION_KEYS = ("source", "notes", "kind")
+"""Entries of a preset table that annotate it (where a value comes from, which model kind
+it selects) and are not parameter fields."""
 
 
 def available_presets() -> list[str]:
@@ -36,3 +37,9 @@ def load_preset(name_or_path) -> dict:
         )
     with open(path, "rb") as fh:
         return tomllib.load(fh)
+
+
+def parameter_table(table: dict) -> dict:
+    """A copy of the preset ``table`` without its annotation entries (``ANNOTATION_KEYS``),
+    ready to be passed as keyword arguments to a parameter class."""
+    return {k: v for k, v in table.items() if k not in ANNOTATION_KEYS}

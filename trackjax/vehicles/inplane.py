@@ -21,7 +21,8 @@ track). Equations (g gravity, F_s,i the suspension's wheel force, push-apart)::
 
 The track forces are the gradient of the tension's virtual work, so the model with
 c_T = 0 and no dampers conserves kinetic + gravity + spring + pad + T0 dL + k_T dL^2/2
-energy (tests/test_inplane.py). Suspension choices (one per vehicle, identical units):
+energy (tests/test_inplane.py). Suspension choices (one Suspension, trackjax.protocols,
+per vehicle; its parameters scalars for identical units or (N,) arrays per station):
 
 * :class:`HPSSuspension` - seed 001's HPS unit (hydraulics/strut.py HPSUnit) on the
   trailing arm of kinematics.py: s = s(f), s' = i f', F_s = i(f) F_unit(s, s') (virtual
@@ -33,11 +34,12 @@ energy (tests/test_inplane.py). Suspension choices (one per vehicle, identical u
   dh_i/dt = HPSUnit.evaluate(h_i, s_i, s_i')[1]. With PAPER_AS_WRITTEN the unit is the
   stateless law and these states are absent (None).
 * :class:`LinearSpringDamper` - F_s = k f + c f' (the half-car rig).
+* the rotary springs of suspension.py (TorsionBar; SpringPack through its backbone).
 
 Static equilibrium (``prepare``/``initial_state``): z, theta and the w_i solve the N+2
-force and moment balances at rest (Newton, a fixed number of steps under stop_gradient,
-then one differentiable step with the Jacobian held fixed, which carries the implicit
-derivative, as quarter_car.static_stroke's Newton steps). A unit with hydraulic states
+force and moment balances at rest (trackjax.solvers.newton_implicit: Newton, a fixed
+number of steps under stop_gradient, then one differentiable step with the Jacobian held
+fixed, which carries the implicit derivative). A unit with hydraulic states
 enters the balances with its rest force (HPSUnit.rest_force: Q = 0, T = T_w, dV solved
 per unit with its own implicit derivative), and ``initial_state`` sets h_i to the rest
 state at the solved stroke.
@@ -64,10 +66,14 @@ from jax import lax
 from trackjax._struct import params_dataclass, replace, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.strut import HPSState, HPSUnit
-from trackjax.protocols import Model
+from trackjax.presets import load_preset, parameter_table
+from trackjax.protocols import Model, Suspension
 from trackjax.road import wheel_inputs
+from trackjax.solvers import newton_implicit
 from trackjax.vehicles import kinematics as kin
 from trackjax.vehicles import track as trk
+from trackjax.vehicles.stations import check_stations, station_offsets
+from trackjax.vehicles.suspension import StatelessSuspension
 
 __all__ = [
     "HPSSuspension",
@@ -88,16 +94,23 @@ INPLANE_PRESETS = ("han2017_vehicle", "solomon2011_vehicle", "halfcar_rig")
 
 @params_dataclass
 class HPSSuspension:
-    """Seed-001 HPS unit on the trailing arm. unit: HPSUnit; arm: TrailingArmParams."""
+    """Seed-001 HPS unit on the trailing arm. unit: HPSUnit; arm: TrailingArmParams.
+
+    The unit's (and the arm's) fields may be scalars (identical units) or (N,) arrays,
+    one value per road-wheel station (e.g. ``unit.p0`` per station).
+    """
 
     unit: HPSUnit
     arm: kin.TrailingArmParams
 
     def validate(self):
-        self.unit.validate()
-        self.arm.validate()
-        s_bump = float(kin.stroke_of_angle(self.arm, self.arm.alpha_bump))
-        check_range("unit.stroke_max", self.unit.stroke_max, 0.0, s_bump, "m", lo_open=True)
+        s_bump = np.asarray(kin.stroke_of_angle(self.arm, self.arm.alpha_bump))
+        s_max = np.asarray(self.unit.stroke_max)
+        if not np.all(np.isfinite(s_max) & (s_max > 0.0) & (s_max <= s_bump)):
+            raise ValueError(
+                f"unit.stroke_max = {self.unit.stroke_max!r} m is out of range; allowed range: "
+                f"(0, {np.array2string(s_bump, precision=4)}] m (the arm's stroke at "
+                "alpha_bump)")
         return self
 
     def stroke(self, f):
@@ -132,7 +145,7 @@ class HPSSuspension:
         force, rates, sig = self.unit.evaluate(h, s, i * fdot)
         return i * force, rates, sig
 
-    def unit_signals(self, f, fdot):
+    def signals(self, f, fdot):
         """Signals of the stateless unit (cylinder and gas pressure, tube flow A_s s')."""
         s, i = self.stroke_and_ratio(f)
         return self.unit.evaluate(HPSState(), s, i * fdot)[2]
@@ -145,9 +158,27 @@ class HPSSuspension:
         s = u.v0 * (1.0 - jnp.exp(jnp.log(u.p0 / p) / u.n)) / u.area
         return s / i_j
 
+    def linearisation_travels(self) -> dict:
+        """Wheel travels [m] with the units 2 smoothing widths onto their bump / rebound
+        stop (for trackjax.stepsize; per-station units: the first unit to reach it).
+        Solved with scipy on concrete parameters (the stroke is monotone in f)."""
+        from scipy.optimize import brentq
+
+        unit = self.unit
+        width = float(np.max(np.asarray(unit.stop_width)))
+        targets = {"bump stop": float(np.min(np.asarray(unit.stroke_max))) + 2 * width,
+                   "rebound stop": -2 * width}
+        g = lambda f, s: float(np.max(np.asarray(self.stroke(jnp.asarray(f))))) - s
+        out = {}
+        for label, s_target in targets.items():
+            # bracket: 2 cm beyond full rebound .. the arm's bump angle (stroke monotone)
+            hi = float(np.max(np.asarray(kin.wheel_travel(self.arm, self.arm.alpha_bump))))
+            out[label] = brentq(g, -0.02, hi, args=(s_target,), xtol=1e-9)
+        return out
+
 
 @params_dataclass
-class LinearSpringDamper:
+class LinearSpringDamper(StatelessSuspension):
     """F = k f + c f' at the wheel. stiffness k [N/m], damping c [N s/m]; f from free length."""
 
     stiffness: float
@@ -171,11 +202,6 @@ class LinearSpringDamper:
         return load / self.stiffness
 
 
-def _hydraulic(sus) -> bool:
-    """True for an HPS suspension whose units carry hydraulic states (static config)."""
-    return isinstance(sus, HPSSuspension) and sus.has_state
-
-
 @params_dataclass
 class InplaneParams:
     """In-plane vehicle (SI). Per-side quantities are for one road wheel of one side.
@@ -185,7 +211,8 @@ class InplaneParams:
     stations: x_i of the road wheels from the CG, forward positive, strictly decreasing
       (front wheel first) [m], shape (N,);
     driver_station: x_d of the driver's seat [m];
-    suspension: HPSSuspension or LinearSpringDamper (per wheel and side);
+    suspension: a Suspension (trackjax.protocols), per wheel and side: HPSSuspension,
+      LinearSpringDamper, or a rotary spring of suspension.py (TorsionBar, SpringPack);
     contact: track.ContactParams (per wheel and side);
     track: track.TrackParams (one track) or None (off);
     gravity: g [m/s^2]; sides: static, wheels lumped per station (2 or 1).
@@ -196,11 +223,11 @@ class InplaneParams:
     unsprung_mass: float
     stations: jax.Array
     driver_station: float
-    suspension: object
+    suspension: Suspension
     contact: trk.ContactParams
-    track: object = None
+    track: trk.TrackParams | None = None
     gravity: float = G
-    sides: int = static_field(2)
+    sides: int = static_field(default=2)
 
     @property
     def n_wheels(self) -> int:
@@ -213,20 +240,8 @@ class InplaneParams:
         check_positive("gravity", self.gravity, "m/s^2")
         if int(self.sides) != self.sides or self.sides < 1:
             raise ValueError(f"sides = {self.sides!r}; allowed: integer >= 1")
-        x = np.asarray(self.stations, dtype=float)
-        if x.ndim != 1 or x.size < 2 or not np.all(np.isfinite(x)):
-            raise ValueError(f"stations = {self.stations!r}; allowed: 1-D, >= 2 finite values [m]")
-        if np.any(np.diff(x) >= 0.0):
-            k = int(np.argmax(np.diff(x) >= 0.0)) + 1
-            raise ValueError(
-                f"stations out of order: stations[{k}] = {x[k]!r} m is not behind "
-                f"stations[{k - 1}] = {x[k - 1]!r} m; allowed: strictly decreasing "
-                "(front wheel first, x forward from the CG)")
+        check_stations(self.stations)
         check_range("driver_station", self.driver_station, -1e3, 1e3, "m")
-        self.suspension.validate()
-        self.contact.validate()
-        if self.track is not None:
-            self.track.validate()
         return self
 
 
@@ -240,10 +255,9 @@ class InplaneState(NamedTuple):
     dV compressed into the cylinder compliance [m^3] and tube_flow: tube flow Q toward the
     accumulator [m^3/s] (oil column); gas_temp: accumulator gas temperature [K] (thermal).
 
-    The wheel fields are (N,) leaves, not N scalar leaves: writing the physics once over
-    the wheel axis instead of N times (N copies of the unit's graph per RK4 stage and per
-    Newton step) cut the compile time of a 6-wheel HPS run from 80 s to 33 s (2 shared CPU
-    cores, same load); under vmap a leaf becomes (B, N), and no leaf mixes variable kinds.
+    The wheel fields are (N,) leaves, not N scalar leaves, so that the physics is written
+    once over the wheel axis (one copy of the unit's graph per RK4 stage and per Newton
+    step, not N); under vmap a leaf becomes (B, N), and no leaf mixes variable kinds.
     """
 
     z: jax.Array
@@ -302,7 +316,7 @@ def _loads(p, z, theta, w, vz, vtheta, vw, q, qd, l_st, t_fixed=None, hyd=None):
     hdot = sig = None
     if hyd is not None:
         fs1, hdot, sig = sus.wheel_force_state(hyd, f, fd)
-    elif _hydraulic(sus):
+    elif sus.has_state:
         fs1 = sus.rest_wheel_force(f)
     else:
         fs1 = sus.wheel_force(f, fd)
@@ -346,31 +360,9 @@ def _residual(p, x, q, l_st, t_fixed):
 
 
 def _solve_static(p, q, x0, l_st, t_fixed, n_steps):
-    """Newton without gradient, then one step x* - J^-1 r(x*, p) with J held constant.
-
-    J is a central-difference Jacobian from one vmapped residual (a third of jacfwd's
-    compile time here), step h = 0.1 eps^(1/3) m or rad (6e-7 in float64: relative error
-    ~1e-11 against jax.jacfwd). At the converged x* (r = 0) the last step carries the implicit
-    derivative dx*/dp = -J^-1 dr/dp, exact up to J's error.
-    """
-    def res(pp, xx):
-        return _residual(pp, xx, q, l_st, t_fixed)
-
-    m = x0.shape[0]
-    h = 0.1 * float(jnp.finfo(x0.dtype).eps) ** (1.0 / 3.0)
-    eye = h * jnp.eye(m, dtype=x0.dtype)
-
-    def step(_, carry):
-        x, _ = carry
-        r_pm = jax.vmap(lambda xx: res(p_ng, xx))(jnp.concatenate([x + eye, x - eye]))
-        jac = ((r_pm[:m] - r_pm[m:]) / (2.0 * h)).T
-        return x - jnp.linalg.solve(jac, res(p_ng, x)), jac
-
-    p_ng = lax.stop_gradient(p)
-    x0 = lax.stop_gradient(x0)
-    x, jac = lax.fori_loop(0, n_steps, step, (x0, jnp.eye(m, dtype=x0.dtype)))
-    x, jac = lax.stop_gradient(x), lax.stop_gradient(jac)
-    return x - jnp.linalg.solve(jac, res(p, x))
+    """x = (z, theta, w) at rest on road heights q (trackjax.solvers.newton_implicit;
+    the derivative also flows to q, l_st and t_fixed through the live step)."""
+    return newton_implicit(lambda pp, xx: _residual(pp, xx, q, l_st, t_fixed), p, x0, n_steps)
 
 
 class InplaneModel(Model):
@@ -401,16 +393,16 @@ class InplaneModel(Model):
         x = _solve_static(p, q, x0, 0.0, t0, self.n_newton)
         zero = jnp.zeros_like(x[0])
         ld = _loads(p, x[0], x[1], x[2:], zero, zero, q, q, q, 0.0, t0)
-        if p.track is None:
-            l_st, l_s, t0 = zero, zero, zero
+        if p.track is None or t0 is None:
+            l_st, l_s, tension = zero, zero, zero
         else:
-            l_st = ld["length"]
+            l_st, tension = ld["length"], t0 + zero
             l_s = trk.span_length(p.track, ld["f"][0] if p.track.sprocket_front else ld["f"][-1])
         static = InplaneStatic(
             z=x[0], theta=x[1], w=x[2:], travel=ld["f"], stroke=p.suspension.stroke(ld["f"]),
             wheel_load=ld["fc"] / p.sides, suspension_force=ld["fs"] / p.sides,
-            loop_length=l_st, tension=t0 + zero, span_length=l_s,
-            unit_state=p.suspension.rest_state(ld["f"]) if _hydraulic(p.suspension) else None)
+            loop_length=l_st, tension=tension, span_length=l_s,
+            unit_state=p.suspension.rest_state(ld["f"]) if p.suspension.has_state else None)
         return InplanePrepared(p, static)
 
     def initial_state(self, params, inputs):
@@ -423,31 +415,19 @@ class InplaneModel(Model):
         zero = jnp.zeros_like(x[0])
         u0 = self._span_chord(prep, x[0], x[1], x[2:])[0] if p.track is not None else zero
         h = HPSState()
-        if _hydraulic(p.suspension):
+        if p.suspension.has_state:
             h = p.suspension.rest_state(x[2:] - x[0] - p.stations * x[1])
         return InplaneState(z=x[0], vz=zero, theta=x[1], vtheta=zero, w=x[2:],
                             vw=jnp.zeros_like(q), span_u=u0, span_v=zero, oil_dvol=h.dvol,
                             tube_flow=h.flow, gas_temp=h.temp)
 
     def linearisation_states(self, prep, y0):
-        """States with every HPS unit pressed 2 smoothing widths onto its bump / rebound
-        stop, hull and hydraulics as at rest (for trackjax.stepsize); {} otherwise."""
+        """States with every wheel at a travel of ``suspension.linearisation_travels()``
+        (HPS: each unit pressed 2 smoothing widths onto its bump / rebound stop), hull and
+        hydraulics as at rest (for trackjax.stepsize); {} for a suspension without stops."""
         p = prep.params
-        sus = p.suspension
-        if not isinstance(sus, HPSSuspension):
-            return {}
-        from scipy.optimize import brentq
-
-        unit = sus.unit
-        width = float(np.max(np.asarray(unit.stop_width)))
-        targets = {"bump stop": float(np.min(np.asarray(unit.stroke_max))) + 2 * width,
-                   "rebound stop": -2 * width}
-        g = lambda f, s: float(np.max(np.asarray(sus.stroke(jnp.asarray(f))))) - s
         out = {}
-        for label, s_target in targets.items():
-            # bracket: 2 cm beyond full rebound .. the arm's bump angle (stroke monotone)
-            hi = float(np.max(np.asarray(kin.wheel_travel(sus.arm, sus.arm.alpha_bump))))
-            f = brentq(g, -0.02, hi, args=(s_target,), xtol=1e-9)
+        for label, f in p.suspension.linearisation_travels().items():
             w = y0.z + p.stations * y0.theta + f
             out[label] = y0._replace(w=jnp.asarray(w, dtype=jnp.asarray(y0.w).dtype))
         return out
@@ -466,7 +446,7 @@ class InplaneModel(Model):
 
     def _evaluate(self, prep, y, u):
         p, st = prep
-        hyd = y.hydraulics if _hydraulic(p.suspension) else None
+        hyd = y.hydraulics if p.suspension.has_state else None
         ld = _loads(p, y.z, y.theta, y.w, y.vz, y.vtheta, y.vw, u.q, u.qdot, st.loop_length,
                     hyd=hyd)
         az = ld["hull_force"] / p.sprung_mass
@@ -530,8 +510,8 @@ class InplaneModel(Model):
                        loop_length_dyn=ld["length"] - st.loop_length)
         if ld["unit_signals"] is not None:
             out.update(ld["unit_signals"])
-        elif isinstance(p.suspension, HPSSuspension):
-            out.update(p.suspension.unit_signals(ld["f"], ld["fd"]))
+        else:
+            out.update(p.suspension.signals(ld["f"], ld["fd"]))
         return out
 
 
@@ -542,47 +522,42 @@ def inplane_inputs(params, z, dx, speed, dt, n_steps, x_start=None):
     z: profile [m] on x_k = k dx; the lead wheel starts at x_start (default: every wheel on
     the profile). Offsets are stations[0] - stations[i] (concrete stations needed).
     """
-    x = np.asarray(params.stations, dtype=float)
     if params.track is not None and params.track.filter_length > 0:
         z = trk.filter_profile(z, dx, params.track.filter_length)
-    return wheel_inputs(z, dx, speed, dt, n_steps, offsets=tuple(x[0] - x), x_start=x_start)
+    return wheel_inputs(z, dx, speed, dt, n_steps, offsets=station_offsets(params.stations),
+                        x_start=x_start)
 
 
 # ----------------------------------------------------------------------- presets
-def _without_notes(table):
-    return {k: v for k, v in table.items() if k not in ("source", "notes", "kind")}
-
-
 def inplane_preset(name: str, track: bool | None = None,
                    overrides: dict | None = None) -> InplaneParams:
-    """Validated InplaneParams of a preset (``INPLANE_PRESETS``).
+    """InplaneParams of a preset (``INPLANE_PRESETS``), validated on construction.
 
     track: None keeps the preset's choice; False switches the track off; True requires
     the preset to have one. ``overrides``: {parameter path: value} applied with
     trackjax.replace, e.g. ``{"suspension.unit.tube_diameter": 4e-3}``.
     """
-    from trackjax.presets import load_preset
-
     check_choice("preset", name, INPLANE_PRESETS)
     data = load_preset(name)
-    veh = _without_notes(data["vehicle"])
+    veh = parameter_table(data["vehicle"])
     sides = int(veh.pop("sides", 2))
     veh["stations"] = jnp.asarray(veh["stations"], dtype=jnp.result_type(float))
     kind = data["suspension"]["kind"]
     check_choice("suspension.kind", kind, ("hps", "linear"))
+    sus: Suspension
     if kind == "hps":
-        arm_tab = _without_notes(data.get("arm", {}))
+        arm_tab = parameter_table(data.get("arm", {}))
         for key in ("alpha_rebound", "alpha_static", "alpha_bump", "crank_phase"):
             if key + "_deg" in arm_tab:
                 arm_tab[key] = float(np.deg2rad(arm_tab.pop(key + "_deg")))
         arm = dataclasses.replace(kin.HAN2017_ARM, **arm_tab)
-        sus = HPSSuspension(unit=HPSUnit(**_without_notes(data["unit"])), arm=arm)
+        sus = HPSSuspension(unit=HPSUnit(**parameter_table(data["unit"])), arm=arm)
     else:
-        sus = LinearSpringDamper(**_without_notes(data["linear"]))
-    contact = trk.ContactParams(**_without_notes(data["contact"]))
+        sus = LinearSpringDamper(**parameter_table(data["linear"]))
+    contact = trk.ContactParams(**parameter_table(data["contact"]))
     tr_tab = data.get("track")
     if track and tr_tab is None:
         raise ValueError(f"preset {name!r} has no [track] table; allowed: track=None or False")
-    tr = None if (tr_tab is None or track is False) else trk.TrackParams(**_without_notes(tr_tab))
+    tr = None if (tr_tab is None or track is False) else trk.TrackParams(**parameter_table(tr_tab))
     params = InplaneParams(suspension=sus, contact=contact, track=tr, sides=sides, **veh)
     return replace(params, overrides or {})

@@ -103,6 +103,7 @@ __all__ = [
     "lever_ratio_eq2",
     "lever_ratio_slope_eq5",
     "kinematics_table",
+    "stroke_rate_closed_form",
 ]
 
 _DEG = math.pi / 180.0
@@ -126,7 +127,8 @@ EXTENDED_LENGTH_ESTIMATE = 0.55
 
 @params_dataclass
 class TrailingArmParams:
-    """Trailing arm with crank and actuation cylinder (SI, scalars; module docstring).
+    """Trailing arm with crank and actuation cylinder (SI; module docstring). Fields are
+    scalars, or (N,) arrays for N different arms (validated elementwise).
 
     arm_length: R, pivot to wheel centre [m]; crank_radius: r_s [m];
     wheel_diameter: road-wheel diameter [m] (reference only);
@@ -152,16 +154,18 @@ class TrailingArmParams:
         for name in ("alpha_rebound", "alpha_static", "alpha_bump"):
             check_range(f"arm.{name}", getattr(self, name), -0.5 * math.pi, 0.5 * math.pi,
                         "rad", lo_open=True, hi_open=True)
-        a0, aj, ad = (float(self.alpha_rebound), float(self.alpha_static), float(self.alpha_bump))
-        if not a0 < aj < ad:
+        a0, aj, ad = (np.asarray(v, dtype=float) for v in
+                      (self.alpha_rebound, self.alpha_static, self.alpha_bump))
+        if not np.all((a0 < aj) & (aj < ad)):
             raise ValueError(
-                f"arm angles inverted: alpha_rebound = {a0!r}, alpha_static = {aj!r}, "
-                f"alpha_bump = {ad!r} rad; allowed: alpha_rebound < alpha_static < alpha_bump"
+                f"arm angles inverted: alpha_rebound = {self.alpha_rebound!r}, alpha_static = "
+                f"{self.alpha_static!r}, alpha_bump = {self.alpha_bump!r} rad; allowed: "
+                "alpha_rebound < alpha_static < alpha_bump"
             )
-        alphas = np.linspace(a0, ad, 59)
-        slope = np.asarray(_np_stroke_rate(self, alphas))
+        alphas = np.linspace(a0, ad, 59)  # (59,) or (59, N)
+        slope = np.asarray(stroke_rate_closed_form(self, alphas))
         if np.any(slope <= 0.0):
-            bad = float(alphas[np.argmax(slope <= 0.0)])
+            bad = alphas.reshape(-1)[np.argmax(slope.reshape(-1) <= 0.0)]
             raise ValueError(
                 f"arm anchor (anchor_x = {self.anchor_x!r}, anchor_y = {self.anchor_y!r} m, "
                 f"crank_phase = {self.crank_phase!r} rad) gives a stroke that does not grow "
@@ -206,11 +210,12 @@ def angle_from_travel(arm, f):
     if not isinstance(x, jax.core.Tracer):
         xv = np.asarray(x, dtype=float)
         if np.any(~np.isfinite(xv)) or np.any(np.abs(xv) >= 1.0):
-            lo = -float(arm.arm_length) * (1.0 + math.sin(float(arm.alpha_rebound)))
-            hi = float(arm.arm_length) * (1.0 - math.sin(float(arm.alpha_rebound)))
+            r, s0 = np.asarray(arm.arm_length), np.sin(np.asarray(arm.alpha_rebound))
+            lo, hi = -r * (1.0 + s0), r * (1.0 - s0)
             raise ValueError(
                 f"wheel travel f = {f!r} m is outside the arm's reach; allowed range: "
-                f"({lo:.4g}, {hi:.4g}) m (|sin alpha0 + f/R| < 1)"
+                f"({np.array2string(lo, precision=4)}, {np.array2string(hi, precision=4)}) m "
+                "(|sin alpha0 + f/R| < 1)"
             )
     return jnp.arcsin(jnp.clip(x, -_ARCSIN_LIMIT, _ARCSIN_LIMIT))
 
@@ -331,12 +336,14 @@ def _table(arm, alpha):
 
 
 # ------------------------------------------------------------------------ the fit
-def _np_stroke_rate(arm, alpha):
-    """ds/dalpha = -(P - A).P'/L in numpy (closed form, independent of the jax code)."""
-    rs, phi = float(arm.crank_radius), float(arm.crank_phase)
+def stroke_rate_closed_form(arm, alpha):
+    """ds/dalpha = -(P - A).P'/L [m/rad] in numpy (closed form, independent of the jax
+    code); alpha and the arm's fields broadcast."""
+    rs, phi = np.asarray(arm.crank_radius, dtype=float), np.asarray(arm.crank_phase, dtype=float)
     a = np.asarray(alpha) + phi
     px, py = rs * np.cos(a), rs * np.sin(a)
-    dx, dy = px - float(arm.anchor_x), py - float(arm.anchor_y)
+    dx = px - np.asarray(arm.anchor_x, dtype=float)
+    dy = py - np.asarray(arm.anchor_y, dtype=float)
     return -(dx * (-rs * np.sin(a)) + dy * (rs * np.cos(a))) / np.hypot(dx, dy)
 
 
@@ -363,7 +370,7 @@ def _np_residuals(phi, t, extended_length):
 
     stroke = length(t["alpha_rebound"]) - length(t["alpha_bump"])
     aj = t["alpha_static"]
-    i_j = float(_np_stroke_rate(arm, aj)) / (r * math.cos(aj))
+    i_j = float(stroke_rate_closed_form(arm, aj)) / (r * math.cos(aj))
     beta_j = aj - (0.5 * t["alpha_bump"] + t["alpha_rebound"])
     i_star = (rs / r) * math.cos(beta_j) / math.cos(aj)
     return np.array([(stroke - t["design_stroke"]) / t["design_stroke"], (i_j - i_star) / i_star])
@@ -382,8 +389,7 @@ def fit_anchor_geometry(table=None, extended_length=EXTENDED_LENGTH_ESTIMATE):
     sol = least_squares(lambda x: _np_residuals(float(x[0]), t, extended_length),
                         x0=[math.pi / 2 + 10.0 * _DEG], xtol=1e-15, ftol=1e-15, gtol=1e-15)
     phi = float(sol.x[0])
-    return _arm_from_phase(phi, t, extended_length).validate(), _np_residuals(phi, t,
-                                                                              extended_length)
+    return _arm_from_phase(phi, t, extended_length), _np_residuals(phi, t, extended_length)
 
 
 HAN2017_ARM = TrailingArmParams(
@@ -396,5 +402,5 @@ HAN2017_ARM = TrailingArmParams(
 
 
 def han2017_arm(**overrides):
-    """Validated :data:`HAN2017_ARM` with fields replaced by ``overrides``."""
-    return dataclasses.replace(HAN2017_ARM, **overrides).validate()
+    """:data:`HAN2017_ARM` with fields replaced by ``overrides`` (validated on construction)."""
+    return dataclasses.replace(HAN2017_ARM, **overrides)

@@ -2,7 +2,8 @@
 
 Generalises :mod:`trackjax.vehicles.inplane` to two sides and shares its components:
 the wheel-track-ground contact, track tension and loop length of track.py, the trailing
-arm of kinematics.py (through suspension.py), and the suspension protocol of inplane.py.
+arm of kinematics.py (through suspension.py), the station layout of stations.py and the
+static-equilibrium solver of trackjax.solvers.
 With identical sides and a symmetric road it reduces to the in-plane model with
 ``sides = 2`` (tests/test_platform.py checks bounce and pitch agree to 1e-9).
 
@@ -24,11 +25,12 @@ element's wheel force incl. an axle's damper, Q the track force)::
     Q[s] = -T_s dL_s/df[s],  T_s = tension(L_s - L_st,s, L_s')  (track.py (b), per side)
 
 Static equilibrium (``prepare``): z, theta, phi, w solve the 3 + 2N balances on level
-ground with h = 0 and T = T0 (defines L_st per side; Newton under stop_gradient, then one
-differentiable step, as inplane.py). ``initial_state`` re-solves on the road heights at
-t = 0. Approximations: those of inplane.py (small angles, fixed stations, vertical
-wheel points) plus: principal hull axes (no products of inertia), CG on the centre line,
-no track jumping span, friction state starts at zero (the backbone carries the load).
+ground with h = 0 and T = T0 (defines L_st per side; trackjax.solvers.newton_implicit:
+Newton under stop_gradient, then one differentiable step). ``initial_state`` re-solves
+on the road heights at t = 0. Approximations: those of inplane.py (small angles, fixed
+stations, vertical wheel points) plus: principal hull axes (no products of inertia), CG
+on the centre line, no track jumping span, friction state starts at zero (the backbone
+carries the load).
 """
 
 from __future__ import annotations
@@ -39,13 +41,15 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 from trackjax._struct import params_dataclass
-from trackjax._validate import check_choice, check_nonnegative, check_positive
+from trackjax._validate import check_choice, check_positive
+from trackjax.presets import load_preset, parameter_table
 from trackjax.protocols import Model
 from trackjax.road import RoadInput, wheel_inputs
+from trackjax.solvers import newton_implicit
 from trackjax.vehicles import track as trk
+from trackjax.vehicles.stations import check_stations, station_offsets
 from trackjax.vehicles.suspension import (
     DEG,
     RotaryArm,
@@ -103,8 +107,6 @@ class AxleSet:
                 if not isinstance(el, kinds):
                     allowed = " or ".join(k.__name__ for k in kinds)
                     raise ValueError(f"{name}[{i}] is a {type(el).__name__}; allowed: {allowed}")
-                if el is not None:
-                    el.validate()
         ref = next((d for d in dampers if d is not None), WheelDamper(1.0, 0.0, 1.0))
         stack = lambda vals: jnp.asarray(np.asarray(vals, dtype=float))
         pack = [isinstance(s, SpringPack) for s in springs]
@@ -118,7 +120,7 @@ class AxleSet:
                               for s, k in zip(springs, pack, strict=True)]),
             arm=RotaryArm(*(stack([getattr(s.arm, f) for s in springs]) for f in
                             ("arm_length", "alpha_rebound", "alpha_bump"))),
-            free_angle=stack([s._free() for s in springs]), n_springs=1)
+            free_angle=stack([s.unloaded_angle for s in springs]), n_springs=1)
         damper = WheelDamper(*(stack([getattr(ref if d is None else d, f.name) for d in dampers])
                                for f in dataclasses.fields(WheelDamper)))
         return cls(spring=spring, damper=damper,
@@ -132,18 +134,12 @@ class AxleSet:
         return tuple("pack" if v > 0.5 else "bar" for v in np.asarray(self.is_pack))
 
     def validate(self):
+        """Shapes only: the spring pack, its arm and the damper validate their own values
+        (elementwise) when they are built."""
         n = self.n_axles
         leaves = jax.tree_util.tree_leaves(self)
         if any(np.shape(v) != (n,) for v in leaves):
             raise ValueError(f"axles: every field must have shape ({n},) (one value per axle)")
-        sp = self.spring
-        check_positive("axles.spring.spring_stiffness", sp.spring_stiffness, "N m/rad")
-        check_nonnegative("axles.spring.spring_friction", sp.spring_friction, "N m")
-        check_positive("axles.spring.transition_angle", sp.transition_angle, "rad")
-        check_positive("axles.spring.rate_width", sp.rate_width, "rad/s")
-        check_positive("axles.spring.arm.arm_length", sp.arm.arm_length, "m")
-        check_positive("axles.damper.knee_velocity", self.damper.knee_velocity, "m/s")
-        check_nonnegative("axles.damper.low_speed_damping", self.damper.low_speed_damping)
         return self
 
     def forces(self, f, fdot, h):
@@ -178,7 +174,7 @@ class PlatformParams:
     track_gauge: float
     axles: AxleSet
     contact: trk.ContactParams
-    track: object = None
+    track: trk.TrackParams | None = None
     gravity: float = G
 
     @property
@@ -192,20 +188,10 @@ class PlatformParams:
         check_positive("unsprung_mass", self.unsprung_mass, "kg")
         check_positive("track_gauge", self.track_gauge, "m")
         check_positive("gravity", self.gravity, "m/s^2")
-        x = np.asarray(self.stations, dtype=float)
-        if x.ndim != 1 or x.size < 2 or not np.all(np.isfinite(x)):
-            raise ValueError(f"stations = {self.stations!r}; allowed: 1-D, >= 2 finite values [m]")
-        if np.any(np.diff(x) >= 0.0):
-            k = int(np.argmax(np.diff(x) >= 0.0)) + 1
-            raise ValueError(f"stations[{k}] = {x[k]!r} m is not behind stations[{k - 1}] = "
-                             f"{x[k - 1]!r} m; allowed: strictly decreasing (front first)")
-        if self.axles.n_axles != x.size:
-            raise ValueError(f"axles has {self.axles.n_axles} entries; allowed: {x.size} "
-                             "(one per station)")
-        self.axles.validate()
-        self.contact.validate()
-        if self.track is not None:
-            self.track.validate()
+        check_stations(self.stations)
+        if self.axles.n_axles != self.n_wheels:
+            raise ValueError(f"axles has {self.axles.n_axles} entries; allowed: "
+                             f"{self.n_wheels} (one per station)")
         return self
 
 
@@ -287,26 +273,8 @@ def _residual(p, x, q, l_st, t_fixed):
 
 
 def _solve_static(p, q, x0, l_st, t_fixed, n_steps):
-    """Newton (central-difference Jacobian) without gradient, then one differentiable
-    step with the Jacobian held fixed: carries the implicit derivative (inplane.py)."""
-    m = x0.shape[0]
-    h = 0.1 * float(jnp.finfo(x0.dtype).eps) ** (1.0 / 3.0)
-    eye = h * jnp.eye(m, dtype=x0.dtype)
-    p_ng = lax.stop_gradient(p)
-
-    def res(pp, xx):
-        return _residual(pp, xx, q, l_st, t_fixed)
-
-    def step(_, carry):
-        x, _ = carry
-        r_pm = jax.vmap(lambda xx: res(p_ng, xx))(jnp.concatenate([x + eye, x - eye]))
-        jac = ((r_pm[:m] - r_pm[m:]) / (2.0 * h)).T
-        return x - jnp.linalg.solve(jac, res(p_ng, x)), jac
-
-    x0 = lax.stop_gradient(x0)
-    x, jac = lax.fori_loop(0, n_steps, step, (x0, jnp.eye(m, dtype=x0.dtype)))
-    x, jac = lax.stop_gradient(x), lax.stop_gradient(jac)
-    return x - jnp.linalg.solve(jac, res(p, x))
+    """x = (z, theta, phi, w) at rest on road heights q (trackjax.solvers.newton_implicit)."""
+    return newton_implicit(lambda pp, xx: _residual(pp, xx, q, l_st, t_fixed), p, x0, n_steps)
 
 
 def _guess(p, q):
@@ -406,8 +374,7 @@ def wheel_envelope(z, dx, radius):
 def platform_inputs(params, z_left, z_right, dx, speed, dt, n_steps, x_start=None):
     """RoadInput (2N+1, 2, N): left and right profiles [m] on x_k = k dx, delayed by
     station (offsets stations[0] - stations[i]); see road.wheel_inputs."""
-    x = np.asarray(params.stations, dtype=float)
-    offs = tuple(x[0] - x)
+    offs = station_offsets(params.stations)
     sides = [wheel_inputs(jnp.asarray(zz), dx, speed, dt, n_steps, offsets=offs, x_start=x_start)
              for zz in (z_left, z_right)]
     return RoadInput(q=jnp.stack([s.q for s in sides], axis=1),
@@ -415,12 +382,9 @@ def platform_inputs(params, z_left, z_right, dx, speed, dt, n_steps, x_start=Non
 
 
 # ----------------------------------------------------------------------- presets
-def _notes_off(table):
-    return {k: v for k, v in table.items() if k not in ("source", "notes")}
-
-
 def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> PlatformParams:
-    """Validated PlatformParams of one configuration (``PLATFORM_CONFIGS``) of a preset.
+    """PlatformParams of one configuration (``PLATFORM_CONFIGS``) of a preset (validated on
+    construction).
 
     Derived values (docs/seed002.md): stations evenly spaced over the ground-contact
     length, shifted by the CG offset; box inertias of the hull; the pack stiffness from the
@@ -428,8 +392,6 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
     torque as a fraction of the stand's static torque; the constant idler force converted
     to track tension T = F / (1 + cos psi_rear). ``overrides``: PlatformParams fields.
     """
-    from trackjax.presets import load_preset
-
     data = load_preset(name)
     check_choice("config", config, tuple(data["config"]))
     veh, cfg = data["vehicle"], data["config"][config]
@@ -440,7 +402,6 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
     g = float(veh["gravity"])
     a = data["arm"]
     arm = RotaryArm(a["arm_length"], a["alpha_rebound_deg"] * DEG, a["alpha_bump_deg"] * DEG)
-    arm.validate()
     bar = TorsionBar(stiffness=data["torsion_bar"]["stiffness_nm_per_deg"] / DEG, arm=arm)
     sp = data["spring_pack"]
     stand_cfg = sp["stand_mass_share"]
@@ -464,7 +425,7 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
     for i, k in enumerate(kinds):
         check_choice(f"config.{config}.springs[{i}]", k, ("bar", "pack"))
     springs = tuple(bar if k == "bar" else pack for k in kinds)
-    damper = WheelDamper(**_notes_off(data["damper"]))
+    damper = WheelDamper(**parameter_table(data["damper"]))
     dampers = tuple(damper if i in (0, n - 1) else None for i in range(n))
     axles = AxleSet.from_elements(springs, dampers)
     length = float(veh["ground_contact_length"])
@@ -489,5 +450,5 @@ def platform_preset(config: str, name: str = "seed002_2s1", **overrides) -> Plat
         unsprung_mass=float(veh["unsprung_mass"]),
         stations=jnp.asarray(stations, dtype=jnp.result_type(float)),
         track_gauge=float(veh["track_gauge"]), axles=axles,
-        contact=trk.ContactParams(**_notes_off(data["contact"])), track=track, gravity=g)
-    return dataclasses.replace(params, **overrides).validate()
+        contact=trk.ContactParams(**parameter_table(data["contact"])), track=track, gravity=g)
+    return dataclasses.replace(params, **overrides) if overrides else params

@@ -51,10 +51,11 @@ import jax.numpy as jnp
 from jax import lax
 
 from trackjax._struct import params_dataclass, static_field
-from trackjax._validate import check_nonnegative, check_positive
+from trackjax._validate import check_choice, check_nonnegative, check_positive
 from trackjax.hydraulics.smooth import softplus
-from trackjax.hydraulics.strut import Seed003Strut
-from trackjax.protocols import Model
+from trackjax.hydraulics.strut import ConsistentStrut, Seed003Strut
+from trackjax.presets import load_preset
+from trackjax.protocols import Model, Strut
 
 __all__ = ["QuarterCarParams", "QuarterCarState", "QuarterCar", "static_stroke",
            "quarter_car_preset", "STRUT_KINDS"]
@@ -77,8 +78,10 @@ class QuarterCarParams:
 
     body_mass: sprung mass m_b [kg]; axle_mass: unsprung mass m_a [kg];
     tire_stiffness: k_t [N/m]; tire_damping: c_t [N s/m]; gravity: g [m/s^2];
-    strut: a strut pytree from trackjax.hydraulics.strut (Seed003Strut, ConsistentStrut,
-    HPSUnit) with a ``force(stroke, velocity)`` method.
+    strut: a Strut (trackjax.protocols; Seed003Strut, ConsistentStrut or HPSUnit of
+      trackjax.hydraulics.strut): ``force(stroke, velocity)``, ``uses_gravity``,
+      ``linearisation_strokes()`` and, where ``uses_gravity``, ``stroke_max`` (the top of
+      the static-stroke bracket).
     tire_contact_length: length l_c of the tyre's contact patch [m] (>= 0; 0 = point
       contact), used by the road builders' enveloping filter (trackjax.road);
     tire_lift_width: smoothing width w_F of the unilateral tyre [N] (> 0);
@@ -90,11 +93,11 @@ class QuarterCarParams:
     axle_mass: float
     tire_stiffness: float
     tire_damping: float
-    strut: object
+    strut: Strut
     gravity: float = G
     tire_contact_length: float = 0.0
     tire_lift_width: float = 100.0
-    tire_lift_off: bool = static_field(True)
+    tire_lift_off: bool = static_field(default=True)
 
     def validate(self):
         check_positive("body_mass", self.body_mass, "kg")
@@ -106,7 +109,6 @@ class QuarterCarParams:
         check_positive("tire_lift_width", self.tire_lift_width, "N")
         if not isinstance(self.tire_lift_off, bool):
             raise ValueError(f"tire_lift_off = {self.tire_lift_off!r}; allowed: True or False")
-        self.strut.validate()
         return self
 
     def static_load(self):
@@ -115,10 +117,20 @@ class QuarterCarParams:
 
 
 def static_stroke(strut, load, s_hi=None, n_bisect=60, n_newton=3):
-    """Stroke s with strut.force(s, 0) = load.
+    """Stroke s with strut.force(s, 0) = load [m] (0 for a deviation model).
 
-    Bisection on [0, s_hi] (no gradient), then ``n_newton`` Newton steps, which give the
-    implicit-function derivative of s with respect to every parameter.
+    Bisection on [0, s_hi] (default ``strut.stroke_max``; no gradient), then ``n_newton``
+    Newton steps s <- s - F(s)/F'(s), F(s) = force(s, 0) - load, differentiated as they
+    stand. After 60 halvings the bracket (0.17 m / 2^60 = 1.5e-19 m) is below the float64
+    spacing of s, so each differentiated step starts at the root (F = 0 to rounding) and
+    gives ds/dtheta = -(dF/dtheta)/(dF/ds), the implicit-function derivative.
+
+    Why not trackjax.solvers.newton_implicit: the strut's force is monotone in s on
+    [0, stroke_max] but stiff at both ends (the gas law's V -> 0 singularity lies just
+    beyond stroke_max, the end stops rise by stop_stiffness over stop_width), so Newton
+    from an unbracketed guess can step out of the domain; a bracket that always contains
+    the root is the safe start, and a scalar bracket has no analogue for the vehicles'
+    coupled balances.
     """
     load = jnp.asarray(load)
     if not jnp.issubdtype(load.dtype, jnp.floating):
@@ -169,20 +181,10 @@ class QuarterCar(Model):
     def linearisation_states(self, prepared, y0):
         """States with the strut pressed onto its stops (for trackjax.stepsize).
 
-        Stroke at 2 smoothing widths past each stop, the body at rest, the axle moved;
-        empty for a strut without stops."""
+        The strokes of ``strut.linearisation_strokes()`` (2 smoothing widths past each
+        stop; empty for a strut without stops), the body at rest, the axle moved."""
         params, s_st, _ = prepared
-        st = params.strut
-        if isinstance(st, Seed003Strut):
-            if not st.end_stops:
-                return {}
-            ends = {"bump stop": st.stop_bump + 2 * st.stop_width,
-                    "rebound stop": -st.stop_rebound - 2 * st.stop_width}
-        elif hasattr(st, "stroke_max") and hasattr(st, "stop_width"):
-            ends = {"bump stop": st.stroke_max + 2 * st.stop_width,
-                    "rebound stop": -2 * st.stop_width}
-        else:
-            return {}
+        ends = params.strut.linearisation_strokes()
         return {k: y0._replace(z_a=y0.z_b + s - s_st) for k, s in ends.items()}
 
     def _forces(self, params, y, u, s_st, grav):
@@ -234,17 +236,14 @@ def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **ove
     rod orifice A12, Model 2's topology). ``overrides`` replace vehicle fields
     (body_mass, axle_mass, tire_stiffness, tire_damping) or strut fields by name.
     """
-    from trackjax._validate import check_choice
-    from trackjax.hydraulics.strut import ConsistentStrut
-    from trackjax.presets import load_preset
-
     check_choice("strut", strut, STRUT_KINDS)
     data = load_preset(name)
     veh = dict(data["vehicle"])
     st = dict(data["strut"])
     vehicle_fields = {"body_mass", "axle_mass", "tire_stiffness", "tire_damping", "gravity",
                       "tire_contact_length", "tire_lift_width", "tire_lift_off"}
-    strut_overrides = {}
+    strut_overrides: dict = {}
+    s: Strut
     for key, val in overrides.items():
         (veh if key in vehicle_fields else strut_overrides)[key] = val
     if strut in ("model1", "model2"):
@@ -266,4 +265,4 @@ def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **ove
         if unknown:
             raise ValueError(f"unknown strut fields {sorted(unknown)}; allowed: {sorted(allowed)}")
         s = ConsistentStrut(**cons, rod_orifice=(strut == "consistent3"))
-    return QuarterCarParams(strut=s, **veh).validate()
+    return QuarterCarParams(strut=s, **veh)

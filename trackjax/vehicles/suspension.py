@@ -1,14 +1,16 @@
 """Rotary suspension elements of seed 002 (2S1 platform): torsion bar, logarithmic
 spiral-spring pack with frictional hysteresis, and a lever damper at the wheel.
 
-All three follow the suspension protocol of :mod:`trackjax.vehicles.inplane`
-(``validate``, ``stroke(f)``, ``wheel_force(f, fdot)``, ``stroke_rate(f, fdot)``,
-``travel_guess(load)``), so the in-plane model takes them as its ``suspension`` too. The
-protocol is extended by an optional internal (hysteresis) state ``h`` per element:
-``wheel_force(f, fdot, h=0)`` and ``hysteresis_rate(f, fdot, h)`` (zero for stateless
-elements). The 3-D platform (:mod:`trackjax.vehicles.platform`) integrates ``h``; the
-in-plane model has no internal states, so in it a :class:`SpringPack` acts through its
-backbone only (h = 0, friction off) - use the platform for the hysteresis.
+The torsion bar and the spring pack satisfy the Suspension protocol (trackjax.protocols:
+``stroke(f)``, ``wheel_force(f, fdot)``, ``stroke_rate(f, fdot)``, ``travel_guess(load)``
+and, from :class:`StatelessSuspension`, ``has_state = False``, ``rest_state``,
+``signals``, ``linearisation_travels``), so the in-plane model takes them as its ``suspension`` too;
+the damper adds to an axle's spring on the platform. The platform extends the protocol
+by an optional internal (hysteresis) state ``h`` per element: ``wheel_force(f, fdot,
+h=0)`` and ``hysteresis_rate(f, fdot, h)`` (zero for stateless elements). The 3-D
+platform (:mod:`trackjax.vehicles.platform`) integrates ``h``; the in-plane model has no
+internal states, so in it a :class:`SpringPack` acts through its backbone only (h = 0,
+friction off) - use the platform for the hysteresis.
 
 Kinematics (shared with the tracked-vehicle code, :mod:`trackjax.vehicles.kinematics`):
 a trailing arm of length R turns about its pivot on the hull; the wheel travel (up,
@@ -70,9 +72,11 @@ import numpy as np
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.smooth import sigmoid
+from trackjax.hydraulics.strut import HPSState
 from trackjax.vehicles import kinematics as kin
 
 __all__ = [
+    "StatelessSuspension",
     "RotaryArm",
     "TorsionBar",
     "SpringPack",
@@ -83,6 +87,26 @@ __all__ = [
 ]
 
 DEG = math.pi / 180.0
+
+
+class StatelessSuspension:
+    """The Suspension protocol's members for a suspension without hydraulic states
+    (trackjax.vehicles.inplane asks every suspension for them)."""
+
+    has_state = False
+
+    def rest_state(self, f) -> HPSState:
+        """Hydraulic states at rest: none (every field None)."""
+        return HPSState()
+
+    def signals(self, f, fdot) -> dict:
+        """Extra output signals at travel f, rate fdot: none."""
+        return {}
+
+    def linearisation_travels(self) -> dict:
+        """Wheel travels at which trackjax.stepsize linearises besides the static
+        equilibrium: none (no end stops modelled)."""
+        return {}
 
 
 @params_dataclass
@@ -123,10 +147,12 @@ class RotaryArm:
         return kin.wheel_travel(self, alpha)
 
 
-class _Rotary:
+class _Rotary(StatelessSuspension):
     """Shared protocol methods of the rotary springs (arm, free_angle, stiffness)."""
 
-    def _free(self):
+    @property
+    def unloaded_angle(self):
+        """Arm angle at which the spring is free [rad]: free_angle, or alpha_rebound."""
         return self.arm.alpha_rebound if self.free_angle is None else self.free_angle
 
     def stroke(self, f):
@@ -138,12 +164,12 @@ class _Rotary:
 
     def torque(self, f):
         """Backbone torque M_k = K (alpha - alpha_free) [N m]."""
-        return self.total_stiffness * (self.arm.angle(f) - self._free())
+        return self.total_stiffness * (self.arm.angle(f) - self.unloaded_angle)
 
     def travel_guess(self, load):
         """Travel [m] for wheel load ``load`` [N] with the arm horizontal (a start value)."""
         r = self.arm.arm_length
-        da = load * r / self.total_stiffness + self._free() - self.arm.alpha_rebound
+        da = load * r / self.total_stiffness + self.unloaded_angle - self.arm.alpha_rebound
         return r * da
 
 
@@ -165,14 +191,13 @@ class TorsionBar(_Rotary):
 
     def validate(self):
         check_positive("stiffness", self.stiffness, "N m/rad")
-        self.arm.validate()
         if self.free_angle is not None:
             check_range("free_angle", self.free_angle, -0.5 * math.pi, 0.5 * math.pi, "rad")
         return self
 
     def wheel_force(self, f, fdot, h=0.0):
         alpha, i = self.arm.angle_and_ratio(f)
-        return i * self.stiffness * (alpha - self._free())
+        return i * self.stiffness * (alpha - self.unloaded_angle)
 
     def hysteresis_rate(self, f, fdot, h):
         return jnp.zeros_like(h)
@@ -195,7 +220,7 @@ class SpringPack(_Rotary):
     arm: RotaryArm
     rate_width: float = 0.01
     free_angle: float | None = None
-    n_springs: int = static_field(15)
+    n_springs: int = static_field(default=15)
 
     @property
     def total_stiffness(self):
@@ -212,7 +237,6 @@ class SpringPack(_Rotary):
         check_nonnegative("spring_friction", self.spring_friction, "N m")
         check_positive("transition_angle", self.transition_angle, "rad")
         check_positive("rate_width", self.rate_width, "rad/s")
-        self.arm.validate()
         if self.free_angle is not None:
             check_range("free_angle", self.free_angle, -0.5 * math.pi, 0.5 * math.pi, "rad")
         return self
@@ -220,7 +244,7 @@ class SpringPack(_Rotary):
     def wheel_force(self, f, fdot, h=0.0):
         """F = i (M_k + M_h) [N]; h: friction torque state M_h [N m] (0: backbone only)."""
         alpha, i = self.arm.angle_and_ratio(f)
-        return i * (self.total_stiffness * (alpha - self._free()) + h)
+        return i * (self.total_stiffness * (alpha - self.unloaded_angle) + h)
 
     def hysteresis_rate(self, f, fdot, h):
         """dM_h/dt [N m/s] of the smooth Dahl element."""
@@ -277,6 +301,7 @@ def pack_stiffness_for_frequency(freq, mass, arm, gravity=9.81, free_angle=None)
 
     Solved with scipy (a preset constant, not differentiable). k_w = dF/df at the static
     angle, F = K (alpha - alpha_free)/(R cos alpha); friction is left out (backbone).
+    arm: a RotaryArm with scalar fields.
     """
     from scipy.optimize import brentq
 

@@ -156,8 +156,8 @@ class TrackParams:
     span_mass: float
     span_damping: float
     tension_width: float = 200.0
-    sprocket_front: bool = static_field(False)
-    filter_length: float = static_field(0.0)
+    sprocket_front: bool = static_field(default=False)
+    filter_length: float = static_field(default=0.0)
 
     def validate(self):
         check_positive("track.tension_pressure", self.tension_pressure, "Pa")
