@@ -4,7 +4,7 @@ construction, and explicit parameter paths.
     @params_dataclass
     class Seed003Strut:
         p0: float                       # a traced leaf (differentiable)
-        model: int = static_field(1)    # static configuration (hashable, part of the treedef)
+        model: int = static_field(default=1)  # static configuration (hashable, part of the treedef)
 
         def validate(self):             # optional: called on every construction
             check_positive("strut.p0", self.p0)
@@ -42,7 +42,7 @@ __all__ = ["params_dataclass", "static_field", "replace", "leaf_paths", "get_pat
 _STATIC = "static"
 
 
-def static_field(default=dataclasses.MISSING, **kw):
+def static_field(*, default=dataclasses.MISSING, **kw):
     """A dataclass field that is static pytree metadata (not a leaf): hashable
     configuration such as a model number, a flag or a string choice."""
     metadata = dict(kw.pop("metadata", {}) or {})
