@@ -459,7 +459,7 @@ def _markdown(record, rows, targets):
                   f"{sh.get('devices', '?')} host devices vs 1, {sh.get('seeds', '?')} seeds: "
                   f"max rel. DLC deviation {_f(sh.get('max_rel_dev_dlc'), '{:.1e}')} "
                   f"({'ok' if sh.get('ok') else 'FAILED'}).\n"]
-    parts += ["\n### Targets (issue 7)\n\n", _targets_table(targets)]
+    parts += ["\n### Targets\n\n", _targets_table(targets)]
     return "".join(parts)
 
 

@@ -151,10 +151,10 @@ class Design:
             shape = np.shape(get_path(base, target))
             labels = np.arange(int(np.prod(shape))).reshape(shape)
             elements = np.asarray(get_path(_Leaf(labels), "leaf" + path[len(target):]))
-            for e in elements.ravel().tolist():
-                other = owner.setdefault((target, e), v.name)
+            for el in elements.ravel().tolist():
+                other = owner.setdefault((target, el), v.name)
                 if other != v.name:
-                    raise ValueError(f"variables {other!r} and {v.name!r} both set element {e} "
+                    raise ValueError(f"variables {other!r} and {v.name!r} both set element {el} "
                                      f"of {target}; allowed: paths that do not overlap")
         return self
 

@@ -60,8 +60,8 @@ def grid_search(problem, n: int, progress=print) -> dict:
         pts.append(list(x))
         js.append(j if aux["valid"] else None)
         trace.append({"J": js[-1], "valid": bool(aux["valid"]), "cost": 1.0})
-    ok = [i for i, j in enumerate(js) if j is not None]
-    i = min(ok, key=lambda k: js[k])
+    feasible = {k: j for k, j in enumerate(js) if j is not None}
+    i = min(feasible, key=feasible.__getitem__)
     progress(f"grid {n}^{len(axes)} = {len(pts)} points: best J = {js[i]:.6g} at "
              + ", ".join(f"{k} = {v:.4g}" for k, v in design.describe(pts[i]).items())
              + f" ({time.time() - t0:.0f} s)")

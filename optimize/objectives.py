@@ -57,6 +57,7 @@ from optimize.design import Design
 from trackjax import (
     ISO8608_GQ0,
     InplaneModel,
+    Model,
     QuarterCar,
     RoadInput,
     best_chunk,
@@ -176,12 +177,17 @@ MODELS = tuple(RUNS)
 
 def step_check(model: str, base, dt: float) -> dict:
     """The boundary dt check (trackjax.check_step) on the baseline design, on a level road."""
+    sim_model: Model
+    shape: tuple[int, ...]
     if model == "quarter_car":
         sim_model, shape = _QC, (3,)
     else:
         sim_model, shape = _INPLANE, (3, base.n_wheels)
     flat = jnp.zeros(shape, dtype=jnp.result_type(float))
-    return check_step(sim_model, base, RoadInput(q=flat, qdot=flat), dt)
+    rep = check_step(sim_model, base, RoadInput(q=flat, qdot=flat), dt)
+    if rep is None:
+        raise ValueError("step_check: base holds traced values; allowed: concrete parameters")
+    return rep
 
 
 # ----------------------------------------------------------------------------- compiled

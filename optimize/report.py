@@ -9,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trackjax import write_json
-from trackjax import write_text
+from trackjax import write_json, write_text
 
 
 def _plt():
@@ -89,10 +88,10 @@ def figures(res, outdir: Path) -> list[Path]:
     fig, ax = plt.subplots(1, len(keys), figsize=(3 * len(keys), 3.4), squeeze=False)
     xs = np.arange(len(conds))
     for a, k in zip(ax[0], keys, strict=True):
-        b = [res["baseline"]["metrics"][c][k] for c in conds]
-        o = [res["optimum"]["metrics"][c][k] for c in conds]
-        a.bar(xs - 0.2, b, 0.4, label="baseline")
-        a.bar(xs + 0.2, o, 0.4, label="optimum")
+        before = [res["baseline"]["metrics"][c][k] for c in conds]
+        after = [res["optimum"]["metrics"][c][k] for c in conds]
+        a.bar(xs - 0.2, before, 0.4, label="baseline")
+        a.bar(xs + 0.2, after, 0.4, label="optimum")
         if k in res["constraints"]:
             a.axhline(res["constraints"][k], color="k", ls="--", lw=0.8)
         a.set_xticks(xs, conds, fontsize=7, rotation=30)

@@ -31,6 +31,7 @@ import platform
 import time
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -215,11 +216,11 @@ def gradient_quality(problem, seeds=(1, 2, 4, 8), progress=print) -> dict:
     g = jax.jit(jax.vmap(jax.grad(single), in_axes=(None, 0, 0)))(u0, pb.inputs,
                                                                    jnp.asarray(rows))
     jac = np.asarray(g).reshape(kk, ss, -1).sum(axis=0)  # (S_total, n): sum over conditions
-    out = {"seeds": list(seeds), "n_sets": n_sets, "rows": []}
+    out: dict[str, Any] = {"seeds": list(seeds), "n_sets": n_sets, "rows": []}
     g_all = jac.mean(axis=0)
     for s in seeds:
-        sets = [jac[i * s:(i + 1) * s].mean(axis=0) for i in range(s_max * n_sets // s)]
-        sets = np.array(sets)
+        sets = np.array([jac[i * s:(i + 1) * s].mean(axis=0)
+                         for i in range(s_max * n_sets // s)])
         out["rows"].append({"S": s, "n_sets": len(sets), "mean": sets.mean(axis=0).tolist(),
                             "std": sets.std(axis=0, ddof=1).tolist(),
                             "rel_std": (sets.std(axis=0, ddof=1)

@@ -1,4 +1,4 @@
-"""HPS components against hand calculations, limits and autodiff (issue 2 item 2)."""
+"""HPS components against hand calculations, limits and autodiff."""
 
 import dataclasses
 

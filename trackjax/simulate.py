@@ -97,7 +97,7 @@ def half_step_times(t_end: float, dt: float, t0: float = 0.0):
     n = int(round((t_end - t0) / dt))
     if n < 1:
         raise ValueError(f"t_end - t0 = {t_end - t0!r} s is shorter than one step dt = {dt} s")
-    return t0 + 0.5 * dt * jnp.arange(2 * n + 1)
+    return t0 + 0.5 * dt * jnp.arange(2 * n + 1, dtype=jnp.result_type(float))
 
 
 def n_steps_of(inputs) -> int:
@@ -328,6 +328,7 @@ def simulate(
     def reshape(tree, *shape):
         return tmap(lambda a: a.reshape(shape + a.shape[1:]), tree)
 
+    xs_flat: tuple  # (t, k) with a stream, (t, k, u mid-step, u end-of-step) without
     if stream is not None:
         xs_flat = (t_start, k_next)
     else:
@@ -384,11 +385,13 @@ def best_chunk(n: int, multiple_of: int = 1) -> int:
         raise ValueError(f"best_chunk: multiple_of = {m} must divide n = {n}")
     small = [d for d in range(1, math.isqrt(n) + 1) if n % d == 0]
     divisors = sorted(set(small) | {n // d for d in small})
-    best, best_key = None, None
+    best: int | None = None
+    best_key = (0, 0)  # set with best on the first admissible divisor
     for c in divisors:
         if c % m:
             continue
         key = (c * c, n) if c * c >= n else (n, c * c)  # the ratio key[0] / key[1] >= 1
         if best is None or key[0] * best_key[1] < best_key[0] * key[1]:
             best, best_key = c, key
+    assert best is not None  # n itself is an admissible divisor (m divides n)
     return best

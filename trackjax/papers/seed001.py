@@ -303,8 +303,10 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
     length = road_length(cfg, base)
     s = cfg.n_seeds
     jobs = [(i, j) for i in range(len(points)) for j in range(s)]  # (point, seed)
-    profiles, inputs = {}, {}
-    raw = [None] * len(points)
+    profiles: dict[str, np.ndarray] = {}
+    inputs: dict[tuple[str, float], RoadInput] = {}
+    # per point: metrics of each seed, seed 0's saved outputs
+    raw: list[dict] = [{"metrics": [None] * s, "series": None} for _ in points]
     mesh = seed_mesh()
     t0 = time.time()
     for b0 in range(0, len(jobs), cfg.batch):
@@ -332,10 +334,8 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
         met = {k: np.asarray(v) for k, v in met.items()}
         ser = {k: np.asarray(v) for k, v in ser.items()} if keep_series else None
         for row, (i, j) in enumerate(chunk):
-            if raw[i] is None:
-                raw[i] = {"metrics": [None] * s, "series": None}
             raw[i]["metrics"][j] = {k: v[row] for k, v in met.items()}
-            if keep_series and j == 0:
+            if ser is not None and j == 0:
                 raw[i]["series"] = {k: v[row] for k, v in ser.items()}
         say(f"  batch {b0 // cfg.batch + 1}/{math.ceil(len(jobs) / cfg.batch)} "
             f"({time.time() - t0:.0f} s, {n_steps} steps x {cfg.batch} runs)")

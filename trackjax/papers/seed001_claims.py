@@ -323,7 +323,8 @@ def claims_table(res) -> list[dict]:
     cfg = res["config"]
     rows = []
     for c in CLAIMS:
-        row = {"key": c.key, "section": c.section, "claim": c.text, "note": c.note}
+        row: dict[str, str | tuple[str, str]] = {"key": c.key, "section": c.section,
+                                                 "claim": c.text, "note": c.note}
         for tag, cls in (("full", cfg["full_class"]), ("printed", cfg["printed_class"])):
             try:
                 row[tag] = evaluate_claim(res, f"iso:{cls}", c.key)

@@ -57,7 +57,7 @@ def findings(res) -> list[str]:
                        f"{max(ratio):.2f}); a linear vehicle gives 1.")
     same_f = []
     for a in cfg["amplitudes"]:
-        by_f = {}
+        by_f: dict[float, list] = {}
         for r in g:
             if r["amplitude"] == a:
                 by_f.setdefault(round(r["f_hz"], 6), []).append(r)

@@ -5,11 +5,19 @@ docs/figures/seed003_dlc_*.png from the results of :func:`trackjax.papers.seed00
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from trackjax._io import write_json, write_text
 from trackjax.papers.seed003 import PAPER_CLASS, PAPER_MASS, PAPER_SPEED
+
+
+def _paper_value(paper: dict[Any, float], k) -> float:
+    """Seed 003's printed reduction [%] for the sweep point ``k`` (a road class, speed or
+    mass share; after a JSON round trip ``k`` may be a string, so it is converted to the
+    type of the table's keys)."""
+    return paper[type(next(iter(paper)))(k)]
 
 
 def _fmt_ci(s, scale=1.0, prec=4):
@@ -45,7 +53,7 @@ def markdown(res) -> str:
                     f"{100 * r['lift_off_model2']['mean']:.2f}" if "lift_off_model1" in r else "-")
             lines.append(
                 f"| {k} | {_fmt_ci(r['dlc_model1'])} | {_fmt_ci(r['dlc_model2'])} | "
-                f"{_fmt_ci(r['reduction_pct'], prec=2)} | {paper[type(next(iter(paper)))(k)]} "
+                f"{_fmt_ci(r['reduction_pct'], prec=2)} | {_paper_value(paper, k)} "
                 f"| {lift} |"
             )
         lines.append("")
@@ -77,7 +85,7 @@ def figures(res, outdir: Path):
         e = [res[key][k]["reduction_pct"]["mean"] - res[key][k]["reduction_pct"]["ci95"][0]
              for k in ks]
         a2.errorbar(x, r, yerr=e, fmt="o-", label="ours (95 % CI)")
-        a2.plot(x, [paper[type(next(iter(paper)))(k)] for k in ks], "k^:", label="seed 003")
+        a2.plot(x, [_paper_value(paper, k) for k in ks], "k^:", label="seed 003")
         a2.set_xticks(x, [str(k) for k in ks])
         a2.set_xlabel(xlabel)
         a2.set_ylabel("DLC reduction Model 2 vs 1 [%]")
