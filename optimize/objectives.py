@@ -207,9 +207,10 @@ def _compiled(design: Design, model: str, sim: SimConfig, names: tuple):
         m = metrics(u, base, data["inputs"])
         k = data["cond_w"].shape[0]
         mbar = m.reshape(k, -1, m.shape[-1]).mean(axis=1)  # (K, M)
-        terms = jnp.sum(data["cond_w"][:, None] * data["alpha"] * mbar / data["ref"])
-        g = mbar / data["limit"] - 1.0
-        viol = jnp.where(data["cmask"] > 0, jnp.maximum(g, 0.0), 0.0)
+        alpha, limit, cmask = (data[k][None, :] for k in ("alpha", "limit", "cmask"))  # (1, M)
+        terms = jnp.sum(data["cond_w"][:, None] * alpha * mbar / data["ref"])
+        g = mbar / limit - 1.0
+        viol = jnp.where(cmask > 0, jnp.maximum(g, 0.0), 0.0)
         pen = data["rho"] * jnp.sum(data["cond_w"][:, None] * viol ** 2)
         j = terms + pen
         gas = jnp.min(m[:, i_gas])
@@ -217,7 +218,7 @@ def _compiled(design: Design, model: str, sim: SimConfig, names: tuple):
         if "peak_acc" in names:
             valid = valid & (jnp.max(m[:, names.index("peak_acc")]) < DIVERGED_ACC)
         j = jnp.where(valid, j, INVALID_J)
-        cons = jnp.max(jnp.where(data["cmask"] > 0, mbar / data["limit"], -jnp.inf), axis=0)
+        cons = jnp.max(jnp.where(cmask > 0, mbar / limit, -jnp.inf), axis=0)
         aux = {"terms": terms, "penalty": pen, "gas_frac_min": gas, "valid": valid,
                "mbar": mbar, "constraint_ratio": cons}
         return j, aux

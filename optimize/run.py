@@ -326,7 +326,15 @@ def _line_search(u, j, g, d, state, opt, evaluate, reject, cfg):
 
 
 def _update_fn(opt):
-    return jax.jit(lambda g, s, u: opt.update(g, s, u))
+    """The optax update, jitted. optax's internals mix int32 step counts with int64 and
+    Python floats, so the update runs under standard dtype promotion even where the caller
+    (the test suite) asks for strict promotion; our own code stays strict."""
+
+    def update(g, s, u):
+        with jax.numpy_dtype_promotion("standard"):
+            return opt.update(g, s, u)
+
+    return jax.jit(update)
 
 
 def _cons_vals(problem, aux):

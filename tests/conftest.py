@@ -1,4 +1,8 @@
-"""Test configuration: float64 everywhere (DESIGN.md item 9) and the shared-data path."""
+"""Test configuration (DESIGN.md item 9), as diffrax's test/conftest.py: float64
+everywhere, strict rank promotion (a silent broadcast between a (N,) wheel leaf and an
+(N, N) or (1,) array is an error) and strict dtype promotion (no implicit int -> float or
+float -> complex promotion of arrays; Python scalars stay weakly typed); and the
+shared-data path."""
 
 from pathlib import Path
 
@@ -6,6 +10,8 @@ import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_rank_promotion", "raise")
+jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"

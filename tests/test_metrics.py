@@ -183,7 +183,7 @@ def test_absorbed_power_series_cap_rcap():
     r = m.rcap(c, float(c[-1]))
     assert float(r[-1]) == pytest.approx(1.0)
     # CAP by hand: running mean
-    np.testing.assert_allclose(c, np.cumsum(p) / np.arange(1, p.size + 1), rtol=1e-12)
+    np.testing.assert_allclose(c, np.cumsum(np.asarray(p)) / np.arange(1, p.size + 1), rtol=1e-12)
 
 
 # ----------------------------------------------------------------------------- RMS / safety

@@ -44,6 +44,19 @@ _PREPARE = jax.jit(MODEL.prepare)
 N_STEPS = 150
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _platform_rank_promotion():
+    """The 2S1 platform broadcasts its per-axle element parameters, shape (N,), against the
+    side x axle states, shape (2, N), by design (trackjax/vehicles/platform.py,
+    suspension.py): this module runs with rank promotion allowed, every other test module
+    with tests/conftest.py's "raise" (making the (N,) -> (1, N) broadcasts explicit in the
+    suspension elements is the open item)."""
+    old = jax.config.jax_numpy_rank_promotion
+    jax.config.update("jax_numpy_rank_promotion", "allow")
+    yield
+    jax.config.update("jax_numpy_rank_promotion", old)
+
+
 def _f64(x):
     """Strongly typed float64 scalar (a weak Python float would miss the jit cache)."""
     return jnp.asarray(x, dtype=jnp.float64)

@@ -246,7 +246,7 @@ def _sine_advance(g, j):
 
 
 def _sine_emit(g):
-    return FORCE * jnp.sin(OMEGA_U * g["half_dt"] * g["j"])
+    return FORCE * jnp.sin(OMEGA_U * g["half_dt"] * g["j"].astype(g["half_dt"].dtype))
 
 
 def test_custom_stream_equals_stored_grid():

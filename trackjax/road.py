@@ -177,6 +177,7 @@ import numpy as np
 from jax import lax
 
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
+from trackjax.metrics.signal import complex_dtype
 from trackjax.simulate import InputStream
 
 __all__ = [
@@ -671,7 +672,8 @@ def profile_spectral(key, road_class: str, length, dx, n_min=0.011, n_max=None, 
 def _synthesise(key, coef_abs, nfft):
     """E4 by irfft: |coefficients| with uniform random phases, periodic end sample added."""
     phase = jax.random.uniform(key, coef_abs.shape, dtype=coef_abs.dtype, maxval=2 * math.pi)
-    z = jnp.fft.irfft(coef_abs * jnp.exp(1j * phase), n=nfft)
+    cdtype = complex_dtype(coef_abs.dtype)
+    z = jnp.fft.irfft(coef_abs.astype(cdtype) * jnp.exp(1j * phase.astype(cdtype)), n=nfft)
     return jnp.concatenate([z, z[:1]])
 
 

@@ -80,7 +80,8 @@ def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> 
 
     def step(_, carry):
         x, _ = carry
-        r_pm = jax.vmap(lambda xx: residual(p_ng, xx))(jnp.concatenate([x + eye, x - eye]))
+        probes = jnp.concatenate([x[None, :] + eye, x[None, :] - eye])
+        r_pm = jax.vmap(lambda xx: residual(p_ng, xx))(probes)
         jac = ((r_pm[:m] - r_pm[m:]) / (2.0 * h)).T
         return x - jnp.linalg.solve(jac, residual(p_ng, x)), jac
 

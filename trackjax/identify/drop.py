@@ -196,7 +196,8 @@ def _hermite(pos, vel, tau, dt):
     n = pos.shape[0] - 1
     x = jnp.clip(tau / dt, 0.0, float(n))
     i = jnp.clip(jnp.floor(x).astype(int), 0, n - 1)
-    s, r = x - i, 1.0 - (x - i)
+    fi = i.astype(x.dtype)
+    s, r = x - fi, 1.0 - (x - fi)
     return (r * r * (1 + 2 * s) * pos[i] + s * r * r * dt * vel[i] + s * s * (3 - 2 * s)
             * pos[i + 1] - s * s * r * dt * vel[i + 1])
 

@@ -528,7 +528,7 @@ class QuarterCarRig(_Rig):
         self.check_data(data, theta)
         th, n = theta, data.t.shape[0]
         delta = th["delay"] if self.has("sensor_delay") else 0.0
-        tq = data.t[0] + 0.5 * data.dt * jnp.arange(2 * n - 1) - delta
+        tq = data.t[0] + 0.5 * data.dt * jnp.arange(2 * n - 1, dtype=data.t.dtype) - delta
         road = RoadInput(fx.hermite_at(data.t, data.x, data.v, tq),
                          fx.hermite_at(data.t, data.v, data.a, tq))
         kw = dict(f_c=th["f_coulomb"], df_s=th["df_stribeck"], v_s=th["v_stribeck"]) if self.has(

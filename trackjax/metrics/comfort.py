@@ -75,6 +75,7 @@ from trackjax.metrics.signal import (
     abs2,
     as_signal,
     check_discard,
+    complex_dtype,
     onesided_weights,
     rfft_freqs,
     safe_sqrt,
@@ -141,7 +142,8 @@ def rms(x, discard=0):
 # --------------------------------------------------------------------------- ISO 2631-1 Wk
 def _wk_complex(f):
     """Complex ISO 2631-1 Wk response H(j 2 pi f) at frequencies f [Hz] (dimensionless)."""
-    s = 2j * jnp.pi * jnp.asarray(f)
+    f = jnp.asarray(f)
+    s = 2j * jnp.pi * f.astype(complex_dtype(f.dtype))
     w1, w2, w3, w4, w5, w6 = (2.0 * math.pi * v for v in (WK_F1, WK_F2, WK_F3, WK_F4, WK_F5, WK_F6))
     h_h = s**2 / (s**2 + w1 * s / WK_Q1 + w1**2)
     h_l = w2**2 / (s**2 + w2 * s / WK_Q2 + w2**2)
@@ -187,7 +189,8 @@ def wk_filter(acc, dt):
 # --------------------------------------------------------------------------- absorbed power
 def _ap_complex(f):
     """H_ap(j 2 pi f) [sqrt(W)/(ft/s^2)] of the vertical human response filter (see 3.)."""
-    s = 2j * jnp.pi * jnp.asarray(f)
+    f = jnp.asarray(f)
+    s = 2j * jnp.pi * f.astype(complex_dtype(f.dtype))
     return AP_GAIN * s * (s + AP_ZERO) / ((s + AP_POLE) * (s**2 + AP_B1 * s + AP_B0))
 
 
@@ -229,7 +232,7 @@ def cap(p, dt):
     """
     check_positive("dt", dt, "s")
     p = as_signal("p", p)
-    t = dt * jnp.arange(1, p.shape[0] + 1)
+    t = dt * jnp.arange(1, p.shape[0] + 1, dtype=p.dtype)
     return jnp.cumsum(p * dt) / t
 
 

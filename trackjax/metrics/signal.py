@@ -66,7 +66,7 @@ def onesided_weights(n: int) -> np.ndarray:
 
 def rfft_freqs(n: int, dt) -> jnp.ndarray:
     """Frequencies f_k = k / (n dt) [Hz] of an n-point real FFT (dt may be traced)."""
-    return jnp.arange(n // 2 + 1) / (n * dt)
+    return jnp.arange(n // 2 + 1).astype(jnp.result_type(dt)) / (n * dt)
 
 
 def abs2(z: jnp.ndarray) -> jnp.ndarray:
@@ -78,3 +78,9 @@ def safe_sqrt(x: jnp.ndarray) -> jnp.ndarray:
     """sqrt with the double-`where` trick: value 0 and gradient 0 (not inf/NaN) at x = 0."""
     pos = x > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+
+
+def complex_dtype(dtype):
+    """The complex dtype of the same precision as the real ``dtype`` (complex128 for
+    float64, complex64 otherwise): explicit, so that strict dtype promotion holds."""
+    return jnp.complex128 if jnp.dtype(dtype) == jnp.float64 else jnp.complex64

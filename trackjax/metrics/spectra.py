@@ -52,7 +52,7 @@ def _window(window, nperseg: int) -> jnp.ndarray:
         check_choice("window", window, WINDOWS)
         if window == "boxcar":
             return jnp.ones(nperseg)
-        n = jnp.arange(nperseg)
+        n = jnp.arange(nperseg, dtype=jnp.result_type(float))
         return 0.5 - 0.5 * jnp.cos(2.0 * jnp.pi * n / nperseg)  # periodic (DFT-even) Hann
     w = jnp.asarray(window, dtype=float)
     if w.shape != (nperseg,):
@@ -92,7 +92,7 @@ def _segment_kernel(x, dt, w, step):
     idx = np.arange(nps)[None, :] + step * np.arange(nseg)[:, None]  # static gather indices
     seg = x[idx]
     seg = seg - jnp.mean(seg, axis=1, keepdims=True)
-    spec = jnp.fft.rfft(seg * w, axis=1)
+    spec = jnp.fft.rfft(seg * w[None, :], axis=1)
     scale = jnp.asarray(onesided_weights(nps)) * dt / jnp.sum(w**2)
     return spec, scale, rfft_freqs(nps, dt)
 
@@ -155,7 +155,8 @@ def coherence(x, y, dt, nperseg, overlap=0.5, window="hann"):
     sy, _, _ = _segment_spectra(y, dt, nperseg, overlap, window)
     pxx = scale * jnp.mean(abs2(sx), axis=0)
     pyy = scale * jnp.mean(abs2(sy), axis=0)
-    pxy = scale * jnp.mean(jnp.conj(sx) * sy, axis=0)
+    cross = jnp.mean(jnp.conj(sx) * sy, axis=0)
+    pxy = scale.astype(cross.dtype) * cross
     den = pxx * pyy
     ok = den > 0
     return f, jnp.where(ok, abs2(pxy) / jnp.where(ok, den, 1.0), 0.0)
@@ -184,4 +185,4 @@ def band_average(f, p, edges):
     inside = (f[None, :] >= e[:-1, None]) & (f[None, :] < e[1:, None])
     count = jnp.sum(inside, axis=1)
     total = jnp.sum(jnp.where(inside, p[None, :], 0.0), axis=1)
-    return jnp.where(count > 0, total / jnp.maximum(count, 1), jnp.nan)
+    return jnp.where(count > 0, total / jnp.maximum(count, 1).astype(total.dtype), jnp.nan)

@@ -116,7 +116,7 @@ def simulate_case(params, data, n_steps, t_release):
     zeros = jnp.zeros((2 * n_steps + 1, 2))
     ys = simulate(MODEL, params, RoadInput(zeros, zeros), DT, y0=y0, keep_states=True).ys
     x = p.stations
-    grid = DT * jnp.arange(n_steps + 1)
+    grid = DT * jnp.arange(n_steps + 1, dtype=jnp.result_type(float))
     tau = data.t - t_release
     hull = [ys.z + xi * ys.theta - (st.z + xi * st.theta) for xi in (x[0], x[1])]
     wheel = [ys.w[:, i] - st.w[i] for i in (0, 1)]

@@ -1,29 +1,3 @@
-"""Vehicle models. Public names of the seed-002 platform and its suspension elements are
-re-exported here (the other vehicle modules are imported by their module path)."""
-
-from trackjax.vehicles.platform import (
-    PLATFORM_CONFIGS,
-    AxleSet,
-    PlatformModel,
-    PlatformParams,
-    PlatformState,
-    platform_inputs,
-    platform_preset,
-    wheel_envelope,
-)
-from trackjax.vehicles.suspension import RotaryArm, SpringPack, TorsionBar, WheelDamper
-
-__all__ = [
-    "PLATFORM_CONFIGS",
-    "AxleSet",
-    "PlatformModel",
-    "PlatformParams",
-    "PlatformState",
-    "RotaryArm",
-    "SpringPack",
-    "TorsionBar",
-    "WheelDamper",
-    "platform_inputs",
-    "platform_preset",
-    "wheel_envelope",
-]
+"""Vehicle models: quarter_car.py (seed 003), inplane.py (seeds 000 and 001, the half-car
+rig), platform.py (seed 002), with their components kinematics.py, track.py, suspension.py
+and stations.py. Their public names are exported by trackjax/__init__.py."""

@@ -237,8 +237,8 @@ def _lateral(p):
 
 def _loads(p, y, q, qd, l_st, t_fixed=None):
     x, yl = p.stations, _lateral(p)
-    f = y.w - y.z - x * y.theta - yl * y.phi
-    fd = y.vw - y.vz - x * y.vtheta - yl * y.vphi
+    f = y.w - y.z - (x * y.theta)[None, :] - yl * y.phi
+    fd = y.vw - y.vz - (x * y.vtheta)[None, :] - yl * y.vphi
     fs, dh = p.axles.forces(f, fd, y.h)
     delta = q - y.w
     fc = trk.contact_force(p.contact, delta, qd - y.vw)
@@ -254,7 +254,7 @@ def _loads(p, y, q, qd, l_st, t_fixed=None):
     net = fs - qf
     return dict(f=f, fd=fd, fs=fs, dh=dh, delta=delta, fc=fc, t=t, qf=qf, length=length,
                 hull_force=jnp.sum(net) - p.sprung_mass * p.gravity,
-                pitch_moment=jnp.sum(x * net), roll_moment=jnp.sum(yl * net),
+                pitch_moment=jnp.sum(x[None, :] * net), roll_moment=jnp.sum(yl * net),
                 wheel_force=-fs + fc + qf - p.unsprung_mass * p.gravity)
 
 
