@@ -16,15 +16,20 @@ valid value so far is <= target (None if never).
 from __future__ import annotations
 
 import itertools
+import math
 import time
 
 import numpy as np
 import scipy.optimize
 
+from trackjax.progress import tick
+
 __all__ = ["grid_search", "nelder_mead", "sims_to_within", "grid_axes", "u_of_x_clipped"]
 
 
 def grid_axes(design, n: int) -> list[np.ndarray]:
+    """``n`` grid values per design variable over its box: linear for a logit transform,
+    geometric otherwise (the papers' sweeps are in log of area / pressure)."""
     out = []
     for v in design.variables:
         if v.transform == "logit":
@@ -50,11 +55,15 @@ def u_of_x_clipped(design, x):
 
 
 def grid_search(problem, n: int, progress=print) -> dict:
+    """Full-factorial grid of ``n`` points per variable (:func:`grid_axes`), each one
+    forward evaluation; the best feasible point, every J, and the simulation count."""
     design = problem.design
     axes = grid_axes(design, n)
     t0 = time.time()
     pts, js, trace = [], [], []
+    n_total = math.prod(len(a) for a in axes)
     for x in itertools.product(*axes):
+        tick(progress, len(pts), n_total, "grid")
         u = u_of_x_clipped(design, np.array(x))
         j, aux = problem.value_aux(u)
         pts.append(list(x))
@@ -72,6 +81,9 @@ def grid_search(problem, n: int, progress=print) -> dict:
 
 def nelder_mead(problem, max_evals=200, step=0.5, xatol=1e-3, fatol=1e-5,
                 progress=print) -> dict:
+    """scipy's Nelder-Mead in the design's u space from the baseline (initial simplex:
+    u0 + ``step`` along each axis), at most ``max_evals`` forward evaluations; an invalid
+    design returns the finite INVALID_J so the simplex moves away."""
     design = problem.design
     u0 = design.u0()
     trace = []
@@ -81,6 +93,7 @@ def nelder_mead(problem, max_evals=200, step=0.5, xatol=1e-3, fatol=1e-5,
         j, aux = problem.value_aux(u)
         trace.append({"J": j if aux["valid"] else None, "valid": bool(aux["valid"]),
                       "cost": 1.0, "u": np.asarray(u).tolist()})
+        tick(progress, len(trace), max_evals, "Nelder-Mead evaluations")
         return j  # INVALID_J (finite, huge) for an invalid design: the simplex moves away
 
     simplex = np.vstack([u0] + [u0 + step * e for e in np.eye(len(u0))])

@@ -361,4 +361,5 @@ def _jit_vg(value):
 
 
 def quarter_car_base(preset="seed003_truck", strut="model2", **overrides):
+    """The quarter-car preset the quarter-car studies start from (field overrides by name)."""
     return quarter_car_preset(preset, strut=strut, **overrides)

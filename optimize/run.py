@@ -55,6 +55,7 @@ import optax
 
 from optimize.objectives import GAS_FRAC_MIN
 from trackjax import read_json, write_json
+from trackjax.progress import tick
 
 __all__ = ["OptConfig", "optimise", "measure_grad_cost", "Interrupted", "save_checkpoint",
            "load_checkpoint"]
@@ -143,7 +144,8 @@ def save_checkpoint(path: Path, state: dict, opt_state):
     """Runner ``state`` (JSON-ready dict) and the optimiser state's leaves to ``path``,
     atomically (module doc, "Checkpoint")."""
     leaves = [_encode_leaf(x) for x in jax.tree_util.tree_leaves(opt_state)]
-    write_json(path, {"state": state, "leaves": leaves}, indent=None, relative_paths=False)
+    write_json(path, {"state": state, "leaves": leaves}, indent=None, relative_paths=False,
+               stamp=False)
 
 
 def load_checkpoint(path: Path, template):
@@ -241,6 +243,8 @@ def optimise(problem, cfg: OptConfig, checkpoint=None, progress=print, interrupt
                      f"{'constraints ' + cons + '  ' if cons else ''}|g| = {gn:.2e}  "
                      + "  ".join(f"{k} = {v:.4g}" for k, v in design.describe(x).items())
                      + f"  [{h['sims']:.0f} sims, {time.time() - t0:.0f} s]")
+            tick(progress, st["start"] * cfg.max_iter + st["it"] + 1, len(starts) * cfg.max_iter,
+                 f"{cfg.method} iterations (at most)")
             best_now = min(e["J"] for e in st["history"] if e["start"] == st["start"])
             st["best_hist"].append(best_now)
             st["it"] += 1

@@ -21,7 +21,7 @@ road) and ``lift_off_fraction`` [-], the fraction of the samples with a tyre loa
 smoothed force never reaches exactly zero).
 
 Summaries: mean and the 95 % confidence interval of the mean (mean +- t_{0.975, n-1}
-s/sqrt(n), Student t), and the 2.5-97.5 % spread of the seeds.
+s/sqrt(n), Student t quantile from scipy.stats.t), and the 2.5-97.5 % spread of the seeds.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.stats
 
 from trackjax._validate import check_choice, check_positive
 from trackjax.metrics.vehicles import QUARTER_CAR_OUTPUTS, quarter_car_metrics
@@ -129,31 +130,13 @@ def quarter_car_monte_carlo(params, road_class: str = "C", speed: float = 40 / 3
     return out
 
 
-_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-         9: 2.262, 10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042, 40: 2.021, 60: 2.000,
-         120: 1.980}
-
-
-def _t975(dof: int) -> float:
-    """Student-t 97.5 % quantile (table, linear in 1/dof between entries; 1.96 beyond)."""
-    if dof in _T975:
-        return _T975[dof]
-    keys = sorted(_T975)
-    if dof > keys[-1]:
-        return 1.96 + (_T975[120] - 1.96) * 120 / dof
-    lo = max(k for k in keys if k < dof)
-    hi = min(k for k in keys if k > dof)
-    w = (1 / dof - 1 / hi) / (1 / lo - 1 / hi)
-    return _T975[hi] + w * (_T975[lo] - _T975[hi])
-
-
 def summarize(samples) -> dict:
     """mean, 95 % CI of the mean (Student t), 2.5/97.5 % spread, n of a 1-D sample."""
     x = np.asarray(samples, dtype=float)
     n = x.size
     mean = float(np.mean(x))
     if n > 1:
-        half = _t975(n - 1) * float(np.std(x, ddof=1)) / math.sqrt(n)
+        half = float(scipy.stats.t.ppf(0.975, n - 1)) * float(np.std(x, ddof=1)) / math.sqrt(n)
     else:
         half = float("nan")
     return {

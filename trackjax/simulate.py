@@ -101,6 +101,7 @@ def half_step_times(t_end: float, dt: float, t0: float = 0.0):
 
 
 def n_steps_of(inputs) -> int:
+    """Number of time steps an input pytree (or InputStream) drives: its leading axis."""
     if isinstance(inputs, InputStream):
         n = inputs.n_steps
         if int(n) != n or n < 1:

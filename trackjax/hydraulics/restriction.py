@@ -68,6 +68,7 @@ def orifice_dp(q, area, cd, rho, q_eps=1e-7):
 
 
 def tube_area(d):
+    """Cross-section pi d^2 / 4 [m^2] of a tube of inner diameter ``d`` [m]."""
     return 0.25 * jnp.pi * d**2
 
 

@@ -22,22 +22,27 @@ __all__ = ["smooth_abs", "smooth_sign", "softplus", "smooth_min", "sigmoid", "sa
 
 
 def smooth_abs(x, eps):
+    """|x| smoothed: sqrt(x^2 + eps^2) - eps (exact at 0, error <= eps)."""
     return jnp.sqrt(x * x + eps * eps) - eps
 
 
 def smooth_sign(x, eps):
+    """sign(x) smoothed: tanh(x / eps)."""
     return jnp.tanh(x / eps)
 
 
 def softplus(x, eps):
+    """max(0, x) smoothed: eps log(1 + exp(x / eps)) (error <= eps ln 2)."""
     return eps * jnp.logaddexp(0.0, x / eps)
 
 
 def smooth_min(a, b, eps):
+    """min(a, b) smoothed: a - softplus(a - b, eps)."""
     return a - softplus(a - b, eps)
 
 
 def sigmoid(x, eps):
+    """Step H(x) smoothed: 1 / (1 + exp(-x / eps)), width eps."""
     return 0.5 * (1.0 + jnp.tanh(0.5 * x / eps))
 
 

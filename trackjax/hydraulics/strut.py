@@ -89,6 +89,7 @@ __all__ = ["Seed003Strut", "ConsistentStrut", "HPSUnit", "HPSState", "GAS_MODELS
 
 
 def check_polytropic_exponent(n):
+    """ValueError unless 1 <= n <= 1.67 (isothermal to adiabatic monatomic gas)."""
     check_range("polytropic exponent n", n, 1.0, 1.67)
 
 

@@ -54,6 +54,7 @@ from trackjax.identify.data import load_half_car_drop
 from trackjax.identify.fit import fit_least_squares, nrmse
 from trackjax.identify.params import ParamSpec
 from trackjax.papers.seed000 import rest_jacobian
+from trackjax.progress import tick
 from trackjax.road import RoadInput
 from trackjax.simulate import simulate
 from trackjax.vehicles.inplane import InplaneModel, InplaneParams, InplaneState, inplane_preset
@@ -218,7 +219,11 @@ def run(data_dir=None, files=None, progress=print, n_starts=2):
     if not paths:
         return None
     t0 = time.time()
-    cases = [validate_case(load_case(p), progress, n_starts) for p in paths]
+    cases = []
+    for i, p in enumerate(paths):
+        tick(progress, i, len(paths), "half-car records")
+        cases.append(validate_case(load_case(p), progress, n_starts))
+    tick(progress, len(paths), len(paths), "half-car records")
     by_setting = {}
     for c in cases:
         by_setting.setdefault(int(c["meta"].get("damper_setting", 0)), []).append(c)

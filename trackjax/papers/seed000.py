@@ -44,6 +44,7 @@ from trackjax.batch import seed_mesh, shard_seeds, use_all_cores
 from trackjax.metrics import absorbed_power, wk_weighted_rms
 from trackjax.metrics.vehicles import DIVERGED_ACC, LIFT_GAP_M
 from trackjax.papers.seed001 import static_vs_p0
+from trackjax.progress import tick
 from trackjax.road import RoadInput, sinusoid_profile
 from trackjax.simulate import simulate
 from trackjax.stepsize import check_step
@@ -214,6 +215,7 @@ def run(config: Config | None = None, progress=print, all_cores=True) -> dict:
             vals = {k: float(v[i]) for k, v in m.items()}
             ok = all(math.isfinite(x) for x in vals.values()) and vals["peak_acc"] < DIVERGED_ACC
             results.append(r | vals | {"f_hz": r["speed_kmh"] / 3.6 / r["wavelength"], "ok": ok})
+        tick(progress, min(b0 + batch, len(rs)), len(rs), "seed000 runs")
         progress(f"  batch {b0 // batch + 1}/{math.ceil(len(rs) / batch)} "
                  f"({time.time() - t0:.0f} s)")
     p0, d = _nominal(base)

@@ -75,6 +75,7 @@ from trackjax.metrics.vehicles import (
     tracked_metrics,
 )
 from trackjax.montecarlo import summarize
+from trackjax.progress import tick
 from trackjax.road import ISO8608_GQ0, RoadInput, load_profile, profile_spectral
 from trackjax.simulate import simulate
 from trackjax.stepsize import check_step
@@ -337,6 +338,7 @@ def evaluate(points, cfg: Config, progress=None, keep_series=False, params=None)
             raw[i]["metrics"][j] = {k: v[row] for k, v in met.items()}
             if ser is not None and j == 0:
                 raw[i]["series"] = {k: v[row] for k, v in ser.items()}
+        tick(progress, min(b0 + cfg.batch, len(jobs)), len(jobs), "seed001 runs")
         say(f"  batch {b0 // cfg.batch + 1}/{math.ceil(len(jobs) / cfg.batch)} "
             f"({time.time() - t0:.0f} s, {n_steps} steps x {cfg.batch} runs)")
     out = []

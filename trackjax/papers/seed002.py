@@ -28,6 +28,7 @@ import numpy as np
 
 from trackjax._validate import check_positive
 from trackjax.metrics import absorbed_power_series, cap, periodogram
+from trackjax.progress import tick
 from trackjax.road import triangular_obstacle_profile
 from trackjax.simulate import simulate
 from trackjax.stepsize import check_step
@@ -288,7 +289,9 @@ def run(config: Config | None = None, progress=None, keep_series=True, sensitivi
     say = progress or (lambda m: None)
     res = {"config": dataclasses.asdict(config), "runs": {}}
     series = {}
+    n_runs = len(PLATFORM_CONFIGS) * (1 + (len(SENSITIVITY) if sensitivity else 0))
     for name in PLATFORM_CONFIGS:
+        tick(progress, len(res["runs"]), n_runs, "seed002 runs")
         say(f"simulating {name} ...")
         res["runs"][name], series[name] = evaluate(name, config, modes=modes)
         say(f"  {name}: peak |a| = {res['runs'][name]['acc_peak']:.3f} m/s^2, "

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from trackjax.montecarlo import quarter_car_monte_carlo, summarize
+from trackjax.progress import tick
 from trackjax.vehicles.quarter_car import quarter_car_preset
 
 PAPER_CLASS = {"A": 2.69, "B": 4.41, "C": 6.97, "D": 11.54, "E": 19.27}
@@ -52,14 +53,19 @@ def run(n_seeds=64, duration=60.0, dt=1e-3, seed=0, progress=print):
     t0 = time.time()
     out = {"class": {}, "speed": {}, "mass": {}, "n_seeds": n_seeds, "duration_s": duration,
            "dt_s": dt, "seed": seed}
+    n_points = len(PAPER_CLASS) + len(PAPER_SPEED) + len(PAPER_MASS)
     for c in PAPER_CLASS:
+        tick(progress, len(out["class"]), n_points, "seed003 points")
         out["class"][c] = _point(c, 40.0, 1.0, n_seeds, duration, dt, seed)
         progress(f"class {c}: done ({time.time() - t0:.0f} s)")
     for v in PAPER_SPEED:
+        tick(progress, len(PAPER_CLASS) + len(out["speed"]), n_points, "seed003 points")
         out["speed"][v] = _point("D", float(v), 1.0, n_seeds, duration, dt, seed)
         progress(f"speed {v} km/h: done ({time.time() - t0:.0f} s)")
     for m in PAPER_MASS:
+        tick(progress, n_points - len(PAPER_MASS) + len(out["mass"]), n_points, "seed003 points")
         out["mass"][m] = _point("C", 40.0, m / 100.0, n_seeds, duration, dt, seed)
         progress(f"mass {m} %: done ({time.time() - t0:.0f} s)")
+    tick(progress, n_points, n_points, "seed003 points")
     out["wall_s"] = time.time() - t0
     return out

@@ -22,6 +22,7 @@ it selects) and are not parameter fields."""
 
 
 def available_presets() -> list[str]:
+    """Names of the built-in presets (trackjax/presets/*.toml), sorted."""
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
