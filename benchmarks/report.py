@@ -20,6 +20,17 @@ BASELINES = ("numba", "numpy", "solve_ivp")
 REFERENCE_ORDER = ("numpy", "numba", "trackjax-f64")
 
 
+
+def _drop_key(obj, key):
+    """Remove ``key`` from every dict nested in ``obj`` (in place)."""
+    if isinstance(obj, dict):
+        obj.pop(key, None)
+        for v in obj.values():
+            _drop_key(v, key)
+    elif isinstance(obj, list):
+        for v in obj:
+            _drop_key(v, key)
+
 def machine_info():
     """CPU model (lscpu), cores, library versions, load average, date."""
     info = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
@@ -548,12 +559,11 @@ def check_and_report(record, out_dir, update_readme=False):
 
     md = _markdown(record, rows, targets)
     name = record["workload"]
-    (out_dir / f"{name}_results.md").write_text(md)
+    tj.write_text(out_dir / f"{name}_results.md", md)
     figs = _figures(record, rows, out_dir)
     shutil.rmtree(record.pop("inputs_dir"), ignore_errors=True)
     record.pop("carry_leaves", None)  # in the layout table; not part of the results JSON
-    for r in [*record["rows"], *record["grad_rows"], *record["curve"], record.get("ivp") or {}]:
-        r.pop("out_file", None)
+    _drop_key(record, "out_file")  # temporary files of the run: not results
     tj.write_json(out_dir / f"{name}_results.json", record, indent=1)
     if update_readme:
         _update_readme(name, md)
@@ -624,7 +634,7 @@ def tracked_unit_comparison(records, out_dir):
           f"{(rec['machine'].get('loadavg_end') or [math.nan])[0]:.3g} on "
           f"{rec['machine'].get('cores', '?')} cores\n\n" + "\n".join(lines) + "\n")
     out_dir = Path(out_dir)
-    (out_dir / "tracked_unit_comparison.md").write_text(md)
+    tj.write_text(out_dir / "tracked_unit_comparison.md", md)
     tj.write_json(out_dir / "tracked_unit_comparison.json",
                   {"command": rec["command"], "n_steps": rec["n_steps"], "rows": rows,
                    "trackjax_over_numba": ratios}, indent=1)

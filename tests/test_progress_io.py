@@ -78,3 +78,21 @@ def test_provenance_command_is_portable():
 def test_stamped_json_still_has_no_nan(tmp_path, value):
     rec = json.loads(write_json(tmp_path / "n.json", {"v": value}).read_text())
     assert rec["v"] is None
+
+
+def test_committed_results_hold_no_absolute_paths():
+    """Committed documents, results and notebooks name files relative to the repository."""
+    if not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    files = subprocess.run(["git", "-C", str(REPO), "ls-files", "docs", "benchmarks",
+                            "notebooks", "optimize_out", "README.md"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    needles = {str(REPO) + "/", str(REPO.parent) + "/shared", "/work/main/", "/work/shared/"}
+    bad = []
+    for name in files:
+        path = REPO / name
+        if path.suffix not in {".md", ".json", ".ipynb", ".csv", ".txt", ".toml"}:
+            continue
+        text = path.read_text(errors="replace")
+        bad += [f"{name}: {n}" for n in needles if n in text]
+    assert not bad, bad

@@ -61,8 +61,11 @@ def json_ready(obj, digits: int | None = None):
     return str(obj)
 
 
-def write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (parent folders created). Returns the path."""
+def write_text(path, text: str, *, relative_paths: bool = True) -> Path:
+    """Write ``text`` to ``path`` atomically (parent folders created), with repository
+    paths made relative (``relative_paths``; trackjax._paths.portable). Returns the path."""
+    if relative_paths:
+        text = portable(text)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
@@ -131,9 +134,7 @@ def write_json(path, obj, *, indent: int | None = 1, digits: int | None = None,
     if stamp and isinstance(obj, dict) and "provenance" not in obj:
         obj = {**obj, "provenance": provenance()}
     text = json.dumps(json_ready(obj, digits), indent=indent, allow_nan=False)
-    if relative_paths:
-        text = portable(text)
-    return write_text(path, text + "\n")
+    return write_text(path, text + "\n", relative_paths=relative_paths)
 
 
 def read_json(path):
