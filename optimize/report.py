@@ -1,31 +1,27 @@
 """Results of a study: results.json, report.md and figures (history, final vs baseline,
 objective slices, convergence against the gradient-free methods; d_sweep: sweep curves
 with the gradient optima; comfort_limit: the speed scan). Files are written atomically
-(trackjax.write_json; results.json holds no NaN: non-finite values are null)."""
+(trackjax.write_json; results.json holds no NaN: non-finite values are null). Figures are
+drawn on their own matplotlib Figure (no pyplot): the caller's backend is untouched."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from trackjax import write_json, write_text
-
-
-def _plt():
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def figures(res, outdir: Path) -> list[Path]:
     outdir.mkdir(parents=True, exist_ok=True)
     if res["kind"] == "d_sweep":
         return _fig_d_sweep(res, outdir)
-    plt = _plt()
     paths = []
     g = res["gradient"]
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig = Figure(figsize=(13, 3.6))
+    ax = fig.subplots(1, 3)
     for s in sorted({h["start"] for h in g["history"]}):
         hs = [h for h in g["history"] if h["start"] == s]
         it = [h["it"] for h in hs]
@@ -48,9 +44,10 @@ def figures(res, outdir: Path) -> list[Path]:
         ax[1].legend(fontsize=6)
     fig.suptitle(f"{res['name']}: {g['method']} history", fontsize=10)
     fig.tight_layout()
-    paths.append(_save(fig, outdir / "history.png", plt))
+    paths.append(_save(fig, outdir / "history.png"))
 
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig = Figure(figsize=(6.5, 4))
+    ax = fig.subplots()
     for key, label in (("gradient", f"gradient ({g['method']})"), ("nelder_mead", "Nelder-Mead"),
                        ("grid", "grid sweep")):
         r = res.get(key)
@@ -77,7 +74,7 @@ def figures(res, outdir: Path) -> list[Path]:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    paths.append(_save(fig, outdir / "convergence.png", plt))
+    paths.append(_save(fig, outdir / "convergence.png"))
 
     conds = list(res["baseline"]["metrics"])
     keys = list(res["terms"]) + [k for k in res["constraints"] if k not in res["terms"]]
@@ -85,7 +82,8 @@ def figures(res, outdir: Path) -> list[Path]:
                          "driver_wk_rms", "F_ratio", "D_ratio", "S_ratio", "W_ratio")
              if k in res["metric_names"] and k not in keys]
     keys = (keys + extra)[:6]
-    fig, ax = plt.subplots(1, len(keys), figsize=(3 * len(keys), 3.4), squeeze=False)
+    fig = Figure(figsize=(3 * len(keys), 3.4))
+    ax = fig.subplots(1, len(keys), squeeze=False)
     xs = np.arange(len(conds))
     for a, k in zip(ax[0], keys, strict=True):
         before = [res["baseline"]["metrics"][c][k] for c in conds]
@@ -100,10 +98,11 @@ def figures(res, outdir: Path) -> list[Path]:
     fig.suptitle(f"{res['name']}: final design vs baseline (seed means; dashed: limit)",
                  fontsize=10)
     fig.tight_layout()
-    paths.append(_save(fig, outdir / "final_vs_baseline.png", plt))
+    paths.append(_save(fig, outdir / "final_vs_baseline.png"))
 
     sl = res["slices"]
-    fig, ax = plt.subplots(1, len(sl), figsize=(3.6 * len(sl), 3.3), squeeze=False)
+    fig = Figure(figsize=(3.6 * len(sl), 3.3))
+    ax = fig.subplots(1, len(sl), squeeze=False)
     for a, (name, s), v in zip(ax[0], sl.items(), res["variables"], strict=True):
         x = np.array(s["x"]) * v["scale"]
         j = np.array([np.nan if q is None else q for q in s["J"]])
@@ -118,11 +117,12 @@ def figures(res, outdir: Path) -> list[Path]:
     ax[0][0].legend(fontsize=7)
     fig.suptitle(f"{res['name']}: objective slices through the optimum", fontsize=10)
     fig.tight_layout()
-    paths.append(_save(fig, outdir / "slices.png", plt))
+    paths.append(_save(fig, outdir / "slices.png"))
 
     if "comfort_limit" in res:
         cl = res["comfort_limit"]
-        fig, ax = plt.subplots(figsize=(6, 3.8))
+        fig = Figure(figsize=(6, 3.8))
+        ax = fig.subplots()
         for key in ("baseline", "optimum"):
             ax.plot(cl["speeds_kmh"], cl[key]["mean"], "o-", label=key)
         ax.axhline(cl["limit"], color="k", ls="--", lw=0.8, label=f"{cl['limit']:g} W")
@@ -131,14 +131,14 @@ def figures(res, outdir: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend()
         fig.tight_layout()
-        paths.append(_save(fig, outdir / "comfort_limit.png", plt))
+        paths.append(_save(fig, outdir / "comfort_limit.png"))
     return paths
 
 
 def _fig_d_sweep(res, outdir):
-    plt = _plt()
     metrics = sorted({r["metric"] for r in res["rows"]})
-    fig, ax = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 3.8), squeeze=False)
+    fig = Figure(figsize=(5.5 * len(metrics), 3.8))
+    ax = fig.subplots(1, len(metrics), squeeze=False)
     scale = {"D_rms": (1e3, "mm"), "F_rms": (1e-3, "kN")}
     for a, m in zip(ax[0], metrics, strict=True):
         sc, unit = scale.get(m, (1.0, ""))
@@ -155,12 +155,11 @@ def _fig_d_sweep(res, outdir):
     fig.suptitle("seed-001 sweep (lines) and gradient optima (stars), same road seeds",
                  fontsize=10)
     fig.tight_layout()
-    return [_save(fig, outdir / "d_sweep.png", plt)]
+    return [_save(fig, outdir / "d_sweep.png")]
 
 
-def _save(fig, path, plt):
+def _save(fig, path):
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 

@@ -2,12 +2,13 @@
 
     python scripts/make_design_notebook.py
 
-The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduced size
-(optimize.study.reduce_study); otherwise it runs the README's default study.
+The notebook reads TRACKJAX_NB_SMALL=1 to run on a reduced size
+(optimize.study.reduce_study 'tiny'); otherwise it runs the README's default study. The
+committed copy is executed at the reduced size by scripts/execute_notebooks.py.
 """
 
 
-from notebook_io import write_notebook
+from notebook_io import numbers_cell, size_note, write_all
 
 CELLS = [
     "md:# Design optimisation end to end (optimize/)\n\n"
@@ -16,10 +17,12 @@ CELLS = [
     "constraint stroke_rms <= (V0/A3)/3 (smooth exterior penalty). L-BFGS with gradients "
     "through the simulation, against the papers' grid sweep and Nelder-Mead on the same "
     "objective and road seeds (common random numbers). `python -m optimize` runs the same "
-    "study from the command line; `docs/optimize.md` has every study's results.",
-    "import os, tempfile\nimport numpy as np\nimport jax\n"
+    "study from the command line; `docs/optimize.md` has every study's results.\n\n"
+    + size_note("optimize.study.reduce_study(study, 'tiny')", "the README's default study"),
+    "%matplotlib inline\n"
+    "import os, tempfile\nfrom pathlib import Path\nimport numpy as np\nimport jax\n"
     "jax.config.update('jax_enable_x64', True)\n"
-    "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
+    "from IPython.display import Image, display\n"
     "from optimize.study import load_study, reduce_study, run_study\n"
     "from optimize import report\n"
     "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
@@ -43,16 +46,19 @@ CELLS = [
     "print('gradient vs central differences, max rel. error:', "
     "res['fd_check']['optimum']['max_rel_err'])",
     "md:## Figures: history, convergence against the baselines, final vs baseline, slices",
-    "figs = report.figures(res, __import__('pathlib').Path(out))\n"
-    "fig, axes = plt.subplots(len(figs), 1, figsize=(10, 3.2 * len(figs)))\n"
-    "for ax, p in zip(axes, figs):\n"
-    "    ax.imshow(plt.imread(p)); ax.axis('off')\n"
-    "plt.show()",
+    "for p in report.figures(res, Path(out)):\n"
+    "    display(Image(filename=str(p)))",
+    "md:## Numbers checked by tests/test_notebooks.py against the public API",
+    numbers_cell("{'study': study['name'], 'J_baseline': res['baseline']['J'], "
+                 "'x_baseline': res['baseline']['x']}"),
 ]
+
+NOTEBOOKS = {"design_optimisation.ipynb": CELLS}
+FIGURES = {"design_optimisation.ipynb": 4}
 
 
 def main():
-    write_notebook("design_optimisation.ipynb", CELLS)
+    write_all(NOTEBOOKS)
 
 
 if __name__ == "__main__":

@@ -2,12 +2,13 @@
 
     python scripts/make_platform_notebook.py
 
-The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduced size
+The notebook reads TRACKJAX_NB_SMALL=1 to run on a reduced size (the committed copy, executed
+by scripts/execute_notebooks.py)
 (seed002.small_config: 0.5 s before and after the obstacle, dt = 2 ms).
 """
 
 
-from notebook_io import write_notebook
+from notebook_io import numbers_cell, size_note, write_all
 
 CELLS = [
     "md:# 2S1 tracked platform: torsion bars vs spiral-spring packs (seed 002)\n\n"
@@ -15,9 +16,12 @@ CELLS = [
     "with the elements of `trackjax.vehicles.suspension`: linear torsion bars, logarithmic "
     "spiral-spring packs with Dahl friction hysteresis, lever dampers on axles 1 and 7. "
     "Three configurations cross a 142 x 71 mm triangular obstacle under the right track at "
-    "3.8 km/h. `docs/seed002.md` has the full study (`trackjax reproduce seed002`).",
+    "3.8 km/h. `docs/seed002.md` has the full study (`trackjax reproduce seed002`).\n\n"
+    + size_note("seed002.small_config(): 0.5 s before and after the obstacle, dt = 2 ms, "
+                "no modes", "seed002.Config()"),
+    "%matplotlib inline\n"
     "import os\nimport numpy as np\nimport jax\njax.config.update('jax_enable_x64', True)\n"
-    "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
+    "import matplotlib.pyplot as plt\n"
     "from trackjax.papers import seed002\n"
     "from trackjax.vehicles.platform import PLATFORM_CONFIGS, platform_preset\n"
     "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
@@ -55,11 +59,19 @@ CELLS = [
     "md:## Claims of the paper against this run\n\n"
     "On the reduced size the record is shorter, so CAP values differ from the full study.",
     "for c in res['claims']:\n    print(f\"[{c['verdict']}] {c['claim']}\\n    {c['ours']}\")",
+    "md:## Numbers checked by tests/test_notebooks.py against the public API\n\n"
+    "The static track tension of each configuration (the static equilibrium of "
+    "`PlatformModel.prepare`).",
+    numbers_cell("{'small': SMALL, 'tension_kn': {n: res['runs'][n]['tension_kn'] "
+                 "for n in PLATFORM_CONFIGS}}"),
 ]
+
+NOTEBOOKS = {"platform_2s1.ipynb": CELLS}
+FIGURES = {"platform_2s1.ipynb": 2}
 
 
 def main():
-    write_notebook("platform_2s1.ipynb", CELLS)
+    write_all(NOTEBOOKS)
 
 
 if __name__ == "__main__":

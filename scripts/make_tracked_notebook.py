@@ -2,12 +2,13 @@
 
     python scripts/make_tracked_notebook.py
 
-The notebook reads TRACKJAX_NB_SMALL=1 (set by the test suite) to run on a reduced size;
+The notebook reads TRACKJAX_NB_SMALL=1 to run on a reduced size (the committed copy, executed
+by scripts/execute_notebooks.py);
 every simulation goes through one compiled program (trackjax.papers.seed001.evaluate).
 """
 
 
-from notebook_io import write_notebook
+from notebook_io import numbers_cell, size_note, write_all
 
 CELLS = [
     "md:# Tracked vehicle with hydropneumatic suspension (seed 001)\n\n"
@@ -15,9 +16,12 @@ CELLS = [
     "stations with the seed-001 HPS unit on its trailing arm, track tension, jumping span at "
     "the sprocket) on ISO 8608 class E roads at 47 km/h: one run plotted, a sweep of the "
     "damping-tube diameter over road seeds, and the seed-001 Table 1 safety criteria. "
-    "`docs/seed001.md` has the full study (`trackjax reproduce seed001`).",
+    "`docs/seed001.md` has the full study (`trackjax reproduce seed001`).\n\n"
+    + size_note("seed001.small_config(): 2 road seeds x 1.5 s, diameters 4, 6, 12 mm",
+                "16 road seeds, 8 diameters"),
+    "%matplotlib inline\n"
     "import os\nimport numpy as np\nimport jax\njax.config.update('jax_enable_x64', True)\n"
-    "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
+    "import matplotlib.pyplot as plt\n"
     "from trackjax.papers import seed001\n"
     "SMALL = os.environ.get('TRACKJAX_NB_SMALL') == '1'\n"
     "cfg = seed001.small_config() if SMALL else seed001.Config(n_seeds=16, batch=32)\n"
@@ -63,11 +67,18 @@ CELLS = [
     "    r = [x[k]['mean'] / lim for k, lim in limits.items()]\n"
     "    print(f'{d:7g}' + ''.join(f\"{v:9.2f}{'*' if v >= 1 else ' '}\" for v in r))\n"
     "print('* = criterion not met')",
+    "md:## Numbers checked by tests/test_notebooks.py against the public API\n\n"
+    "The static wheel loads of the nominal design (its static equilibrium).",
+    numbers_cell("{'small': SMALL, 'static_load_N': np.asarray(nominal['static_load'])"
+                 ".tolist()}"),
 ]
+
+NOTEBOOKS = {"tracked_vehicle.ipynb": CELLS}
+FIGURES = {"tracked_vehicle.ipynb": 2}
 
 
 def main():
-    write_notebook("tracked_vehicle.ipynb", CELLS)
+    write_all(NOTEBOOKS)
 
 
 if __name__ == "__main__":

@@ -1,29 +1,21 @@
 """The in-plane reproductions (seed 001, seed 000, half-car validation: computed by
-trackjax.papers, written by trackjax.reproduce) and their notebook, tiny size.
+trackjax.papers, written by trackjax.reproduce), tiny size. (The tracked-vehicle notebook
+is checked, without re-executing it, by tests/test_notebooks.py.)
 
-Compile time dominates: each study compiles one program (one jit(vmap) for all its runs).
-The notebook runs the seed-001 small configuration, the same program as
-``test_seed001_small``; both use a persistent compilation cache in a temporary folder, so
-the notebook's kernel process reads what this process compiled.
+Compile time dominates: each study compiles one program (one jit(vmap) for all its runs),
+with a persistent compilation cache in a temporary folder shared by the tests here.
 """
 
-import os
-from pathlib import Path
 
 import jax
 import jax.experimental.compilation_cache.compilation_cache as cc
-import nbformat
 import numpy as np
 import pytest
-from nbclient import NotebookClient
 
-from tests.conftest import SHARED_DATA
 from trackjax.papers import halfcar_validation, seed000, seed001, seed001_claims
 from trackjax.reproduce import halfcar_validation as halfcar_report
 from trackjax.reproduce import seed000 as seed000_report
 from trackjax.reproduce import seed001 as seed001_report
-
-NB = Path(__file__).resolve().parents[1] / "notebooks" / "tracked_vehicle.ipynb"
 
 
 @pytest.fixture(scope="module")
@@ -128,28 +120,3 @@ def test_halfcar_validation_one_file(shared_data, tmp_path, compile_cache):
 
 def test_halfcar_skips_without_data(tmp_path):
     assert halfcar_validation.run(data_dir=tmp_path / "absent") is None
-
-
-def test_tracked_vehicle_notebook(seed001_small, compile_cache):
-    nb = nbformat.read(NB, as_version=4)
-    env = {"TRACKJAX_NB_SMALL": "1", "TRACKJAX_SHARED_DATA": str(SHARED_DATA),
-           "JAX_COMPILATION_CACHE_DIR": str(compile_cache),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "1.0"}
-    old = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    try:
-        client = NotebookClient(nb, timeout=600, kernel_name="python3",
-                                resources={"metadata": {"path": str(NB.parent)}})
-        client.execute()
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-              if o.get("output_type") == "error"]
-    assert not errors
-    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
-                   for o in c.get("outputs", []))
-    assert "criterion not met" in text

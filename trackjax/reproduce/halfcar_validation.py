@@ -128,13 +128,14 @@ def markdown(res) -> str:
 
 
 def figures(res, outdir: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
     for c in res["cases"]:
         s = c["series"]
-        fig, axes = plt.subplots(2, 2, figsize=(10, 5.5), sharex=True)
+        fig = Figure(figsize=(10, 5.5))
+        axes = fig.subplots(2, 2, sharex=True)
         for ax, i, ch in zip(axes.ravel(), range(4), CHANNELS, strict=True):
             ax.plot(s["t"], 1e3 * s["measured"][i], "k", lw=1, label="measured")
             ax.plot(s["t"], 1e3 * s["nominal"][i], "C1--", lw=1, label="nominal c")
@@ -148,7 +149,6 @@ def figures(res, outdir: Path) -> list[Path]:
         fig.tight_layout()
         p = outdir / f"{c['name']}.png"
         fig.savefig(p, dpi=90)
-        plt.close(fig)
         paths.append(p)
     return paths
 

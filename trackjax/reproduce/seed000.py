@@ -182,12 +182,13 @@ def markdown(res) -> str:
 
 
 def figures(res, outdir: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     cfg = res["config"]
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4))
+    axes = fig.subplots(1, 2)
     a_mid = cfg["amplitudes"][len(cfg["amplitudes"]) // 2]
     for lam in cfg["wavelengths"]:
         rs = sorted([r for r in _grid(res, wavelength=lam, amplitude=a_mid) if r["ok"]],
@@ -212,10 +213,10 @@ def figures(res, outdir: Path) -> list[Path]:
     fig.tight_layout()
     p = outdir / "sinusoid_response.png"
     fig.savefig(p, dpi=100)
-    plt.close(fig)
     paths.append(p)
     cases = cfg["comfort_cases"]
-    fig, axes = plt.subplots(2, len(cases), figsize=(4 * len(cases), 6.5), squeeze=False)
+    fig = Figure(figsize=(4 * len(cases), 6.5))
+    axes = fig.subplots(2, len(cases), squeeze=False)
     for j, (v, lam, a) in enumerate(cases):
         for pp in cfg["p0_mpa"]:
             rs = sorted([r for r in res["runs"] if r["kind"] == "comfort" and r["p0_mpa"] == pp
@@ -232,7 +233,6 @@ def figures(res, outdir: Path) -> list[Path]:
     fig.tight_layout()
     p = outdir / "comfort_sweep.png"
     fig.savefig(p, dpi=100)
-    plt.close(fig)
     paths.append(p)
     return paths
 

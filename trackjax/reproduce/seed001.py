@@ -302,7 +302,7 @@ def claims_markdown(res, rows) -> str:
 
 
 def figures(res, outdir: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     cfg = res["config"]
     roads = [f"iso:{cfg['full_class']}", f"iso:{cfg['printed_class']}"]
@@ -336,7 +336,8 @@ def figures(res, outdir: Path) -> list[Path]:
             (10, "d_mm", "S_abs_rms", xd), (11, "p0_mpa", "D_rms", xp),
             (12, "p0_mpa", "F_rms", xp), (13, "p0_mpa", "S_rms", xp),
             (13, "p0_mpa", "S_abs_rms", xp)):
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        fig = Figure(figsize=(10, 3.8))
+        axes = fig.subplots(1, 2)
         for ax, road in zip(axes, roads, strict=True):
             panel(ax, road, sweep, metric, xlabel)
         axes[0].legend(fontsize=7)
@@ -345,9 +346,9 @@ def figures(res, outdir: Path) -> list[Path]:
         fig.tight_layout()
         p = outdir / f"fig{fig_no:02d}_{metric}_vs_{sweep}.png"
         fig.savefig(p, dpi=100)
-        plt.close(fig)
         paths.append(p)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5))
+    fig = Figure(figsize=(10, 6.5))
+    axes = fig.subplots(2, 2)
     for j, road in enumerate(roads):
         panel(axes[0, j], road, "pt_mpa", "W_rms", "tensioner pressure p_T [MPa]")
         panel(axes[1, j], road, "pt_mpa", "F_D", "tensioner pressure p_T [MPa]")
@@ -356,12 +357,12 @@ def figures(res, outdir: Path) -> list[Path]:
     fig.tight_layout()
     p = outdir / "fig14_W_rms_F_D_vs_pt.png"
     fig.savefig(p, dpi=100)
-    plt.close(fig)
     paths.append(p)
     rows = [(c, _point_row(res, f"iso:{c}", cfg["scan_speed_kmh"])) for c in cfg["scan_classes"]]
     rows = [(c, r) for c, r in rows if r is not None]
     if rows:
-        fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+        fig = Figure(figsize=(11, 3.4))
+        axes = fig.subplots(1, 3)
         for ax, metric in zip(axes, ("D_rms", "lift_fraction", "hull_acc_rms"), strict=True):
             u = METRICS[metric][1]
             m = [r["summary"][metric]["mean"] * u for _, r in rows]
@@ -376,7 +377,6 @@ def figures(res, outdir: Path) -> list[Path]:
         fig.tight_layout()
         p = outdir / "class_scan.png"
         fig.savefig(p, dpi=100)
-        plt.close(fig)
         paths.append(p)
     return paths
 

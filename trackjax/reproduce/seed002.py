@@ -18,12 +18,13 @@ LABELS = {"basic": "basic", "first_modernised": "first modernised",
 
 
 def figures(res, out_dir: Path):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     out_dir.mkdir(parents=True, exist_ok=True)
     s = res["series"]
     paths = []
-    fig, ax = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    fig = Figure(figsize=(8, 10))
+    ax = fig.subplots(4, 1, sharex=True)
     for name in PLATFORM_CONFIGS:
         d = s[name]
         ax[0].plot(d["t"], d["acc"], lw=0.8, label=LABELS[name])
@@ -40,9 +41,9 @@ def figures(res, out_dir: Path):
     fig.tight_layout()
     paths.append(out_dir / "time_histories.png")
     fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
 
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig = Figure(figsize=(8, 8))
+    ax = fig.subplots(3, 1, sharex=True)
     for name in PLATFORM_CONFIGS:
         for a, key in zip(ax, ("hull_acc", "pitch_rate", "roll_rate"), strict=True):
             f, pxx = s[name]["spec"][key]
@@ -58,10 +59,10 @@ def figures(res, out_dir: Path):
     fig.tight_layout()
     paths.append(out_dir / "spectra.png")
     fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
 
     d = s["second_modernised"]
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     for side, lab in ((1, "right (obstacle)"), (0, "left")):
         ax.plot(1e3 * d["travel"][:, side, 0], d["hysteresis"][:, side, 0], lw=0.8, label=lab)
     ax.set_xlabel("wheel travel, axle 1 [mm]")
@@ -71,7 +72,6 @@ def figures(res, out_dir: Path):
     fig.tight_layout()
     paths.append(out_dir / "pack_hysteresis.png")
     fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
     return paths
 
 

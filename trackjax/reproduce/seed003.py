@@ -61,7 +61,7 @@ def markdown(res) -> str:
 
 
 def figures(res, outdir: Path):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -70,7 +70,8 @@ def figures(res, outdir: Path):
                                ("mass", PAPER_MASS, "body mass [% of 1000 kg] (class C)")):
         ks = list(res[key])
         x = np.arange(len(ks))
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
+        fig = Figure(figsize=(10, 3.8))
+        a1, a2 = fig.subplots(1, 2)
         for strut, mk in (("model1", "o-"), ("model2", "s--")):
             m = [res[key][k][f"dlc_{strut}"]["mean"] for k in ks]
             lo = [res[key][k][f"dlc_{strut}"]["ci95"][0] for k in ks]
@@ -93,7 +94,6 @@ def figures(res, outdir: Path):
         fig.tight_layout()
         p = outdir / f"seed003_dlc_{key}.png"
         fig.savefig(p, dpi=110)
-        plt.close(fig)
         paths.append(p)
     return paths
 
