@@ -1,4 +1,4 @@
-"""``python -m optimize [STUDY.toml] [--out DIR] [--fresh]``: run one study end to end.
+"""``python -m optimize [STUDY] [--list] [--out DIR] [--fresh] [--tiny] [--quiet]``: run one study.
 
 Without a study the built-in default runs (optimize/studies/default.toml: the seed-003
 quarter car, orifice areas A12, A13 and charge pressure p0 for minimum DLC on ISO classes
@@ -13,14 +13,18 @@ from __future__ import annotations
 import argparse
 import sys
 
-from trackjax.cli import add_optimize_arguments, run_optimize
+from trackjax.cli import OPTIMIZE_EPILOG, HelpFormatter, add_optimize_arguments, run_guarded
 
 
 def main(argv=None) -> int:
-    """The same command as ``trackjax optimize`` (options and run in trackjax/cli.py)."""
-    ap = argparse.ArgumentParser(prog="python -m optimize", description=__doc__.split("\n")[0])
+    """The same command as ``trackjax optimize`` (options and run in trackjax/cli.py); a
+    user error exits with status 2 and a message, as there."""
+    ap = argparse.ArgumentParser(
+        prog="python -m optimize", formatter_class=HelpFormatter, epilog=OPTIMIZE_EPILOG,
+        description="Run a design study of optimize/studies/ (the same as trackjax optimize).")
     add_optimize_arguments(ap)
-    return run_optimize(ap.parse_args(argv))
+    args = ap.parse_args(argv)
+    return run_guarded(args.func, args, "python -m optimize")
 
 
 if __name__ == "__main__":

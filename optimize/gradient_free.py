@@ -60,7 +60,9 @@ def grid_search(problem, n: int, progress=print) -> dict:
     design = problem.design
     axes = grid_axes(design, n)
     t0 = time.time()
-    pts, js, trace = [], [], []
+    pts: list[list[float]] = []
+    js: list[float | None] = []
+    trace: list[dict] = []
     n_total = math.prod(len(a) for a in axes)
     for x in itertools.product(*axes):
         tick(progress, len(pts), n_total, "grid")

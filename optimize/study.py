@@ -52,14 +52,47 @@ _BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides"},
               "inplane": {"preset", "overrides"}}
 
 
-def load_study(path) -> dict:
+_REQUIRED = {  # kind: tables / keys a study of that kind must have
+    "optimise": ("name", "sim", "conditions", "variables", "objective"),
+    "comfort_limit": ("name", "sim", "conditions", "variables", "objective", "comfort_limit"),
+    "d_sweep": ("name", "sim", "d_sweep"),
+}
+
+
+def list_studies() -> dict[str, str]:
+    """{name: title} of the studies in optimize/studies/ (a file that does not parse is
+    listed with its error as the title)."""
+    out = {}
+    for f in sorted(STUDY_DIR.glob("*.toml")):
+        try:
+            with open(f, "rb") as fh:
+                out[f.stem] = str(tomllib.load(fh).get("title", ""))
+        except tomllib.TOMLDecodeError as exc:
+            out[f.stem] = f"(unreadable: {exc})"
+    return out
+
+
+def _find_study(path) -> Path:
     p = Path(path)
-    if not p.exists() and (STUDY_DIR / p).exists():
-        p = STUDY_DIR / p
-    if not p.exists() and (STUDY_DIR / f"{p}.toml").exists():
-        p = STUDY_DIR / f"{p}.toml"
-    with open(p, "rb") as fh:
-        st = tomllib.load(fh)
+    for cand in (p, STUDY_DIR / p, STUDY_DIR / f"{p}.toml"):
+        if cand.is_file():
+            return cand
+    raise ValueError(f"study = {str(path)!r} is neither a study file nor a name in "
+                     f"optimize/studies/; allowed: {', '.join(list_studies())} or the path of "
+                     "a .toml file (trackjax optimize --list)")
+
+
+def load_study(path) -> dict:
+    """The study TOML ``path`` (a file, or the name of one in optimize/studies/), checked:
+    known keys, kind, model, [base] keys and the tables its kind needs (module doc), each
+    error a ValueError naming the file, the key and the allowed values."""
+    p = _find_study(path)
+    try:
+        with open(p, "rb") as fh:
+            st = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{p.name}: not valid TOML ({exc}); allowed: a TOML study file "
+                         "(layout in optimize/study.py)") from None
     unknown = set(st) - _KEYS
     if unknown:
         raise ValueError(f"{p}: unknown keys {sorted(unknown)}; allowed: {sorted(_KEYS)}")
@@ -71,6 +104,22 @@ def load_study(path) -> dict:
     if unknown:
         raise ValueError(f"{p}: unknown [base] keys {sorted(unknown)}; allowed: "
                          f"{sorted(_BASE_KEYS[st['model']])}")
+    missing = [k for k in _REQUIRED[st["kind"]] if k not in st]
+    if missing:
+        raise ValueError(f"{p.name}: kind {st['kind']!r} needs {', '.join(missing)} "
+                         f"(e.g. [[variables]]: name, path, lo, hi, ...); required: "
+                         f"{', '.join(_REQUIRED[st['kind']])}")
+    if "objective" in st and "terms" not in st["objective"]:
+        raise ValueError(f"{p.name}: [objective] has no terms; allowed: terms = "
+                         "{metric = weight, ...}")
+    for key in ("sim", "base", "objective", "optimiser", "baselines", "slices", "d_sweep",
+                "comfort_limit"):
+        if key in st and not isinstance(st[key], dict):
+            raise ValueError(f"{p.name}: {key} must be a table [{key}]; got {st[key]!r}")
+    for key in ("conditions", "variables"):
+        if key in st and not (isinstance(st[key], list) and st[key]
+                              and all(isinstance(v, dict) for v in st[key])):
+            raise ValueError(f"{p.name}: {key} must be one or more [[{key}]] tables")
     st["_path"] = str(p)
     return st
 
