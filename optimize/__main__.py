@@ -17,7 +17,7 @@ from trackjax.cli import OPTIMIZE_EPILOG, HelpFormatter, add_optimize_arguments,
 
 
 def main(argv=None) -> int:
-    """The same command as ``trackjax optimize`` (options and run in trackjax/cli.py); a
+    """The same command as ``trackjax optimize`` (options and run in trackjax/cli/commands.py); a
     user error exits with status 2 and a message, as there."""
     ap = argparse.ArgumentParser(
         prog="python -m optimize", formatter_class=HelpFormatter, epilog=OPTIMIZE_EPILOG,

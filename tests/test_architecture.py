@@ -2,7 +2,7 @@
 
 (a) no import cycle among the trackjax modules, counting module-level and function-level
     imports alike;
-(b) the library (trackjax/ except trackjax/cli.py and trackjax/reproduce/) never imports
+(b) the library (trackjax/ except trackjax/cli/ and trackjax/reproduce/) never imports
     the command (trackjax.cli) or the report writers (trackjax.reproduce);
 (c) no private name (one leading underscore) imported from another module, in trackjax/,
     optimize/, benchmarks/ and scripts/ (``from X import _name``, and ``mod._name`` on a
@@ -155,7 +155,7 @@ def test_graph_sees_function_level_imports():
     """The checker itself: a function-level import is an edge, a cycle is found."""
     graph = trackjax_graph()
     assert "trackjax.papers.seed001" in graph["trackjax.papers.seed001_claims"]
-    assert any(t.startswith("trackjax.papers.") for t in graph["trackjax.cli"])  # in functions
+    assert any(t.startswith("trackjax.papers.") for t in graph["trackjax.cli.commands"])  # in functions
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
     assert find_cycles({"a": {"b"}, "b": set()}) == []
 

@@ -247,14 +247,14 @@ def test_every_option_has_help_with_its_default_and_every_command_an_example():
 
 
 def test_bench_needs_the_source_tree(monkeypatch, tmp_path, capsys):
-    import trackjax.cli as cli
+    import trackjax.cli.commands as cli
 
     monkeypatch.setattr(cli, "BENCH_HARNESS", tmp_path / "benchmarks" / "harness.py")
     _user_error(["bench", "--quick"], capsys, "source tree")
 
 
 def test_bench_runs_the_harness_with_its_options(monkeypatch):
-    import trackjax.cli as cli
+    import trackjax.cli.commands as cli
 
     calls = []
     monkeypatch.setattr(cli.subprocess, "call", lambda cmd: calls.append(cmd) or 0)

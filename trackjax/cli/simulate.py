@@ -1,110 +1,26 @@
-"""The trackjax command: simulate, reproduce, calibrate, optimize, bench.
-
-    trackjax simulate quarter-car|tracked|platform [--road iso|measured|obstacle] ...
-                      [--save FILE.nc|FILE.csv --save-seeds 0,3 --save-outputs a,b]
-    trackjax reproduce seed000|seed001|seed002|seed003|halfcar [--small] [--out docs]
-    trackjax calibrate DATA --model strut --preset han2017_unit --report report.json
-    trackjax optimize [STUDY] [--list] [--tiny] [--out DIR]   (same as python -m optimize)
-    trackjax bench [NAME] [harness options]                   (source checkout only)
-    trackjax --version
-
-Every option is validated here (the boundary): a bad value exits with status 2 and a
-message naming the option and its allowed values, never a traceback. ``simulate``
-builds its road inputs, batched runs and metrics from the library (trackjax.road,
-.simulate, .metrics.vehicles, .montecarlo); time histories and the per-seed metrics table
-are written by trackjax/histories.py (``--save``); the reproductions compute in
-trackjax/papers/ and write their documents with trackjax/reproduce/. Long work reports
-through trackjax.progress.Progress (a bar with ETA on stderr), silenced by --quiet.
-"""
+"""``trackjax simulate quarter-car|tracked|platform``: road inputs (ISO 8608, measured,
+obstacle), batched runs over seeds, the metrics table, and ``--save`` (time histories
+and the per-seed metrics table through trackjax/histories.py)."""
 
 from __future__ import annotations
 
-import argparse
 import math
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
-from trackjax._paths import REPO
+from trackjax.cli.options import (
+    add_quiet,
+    count,
+    enable_x64,
+    nonneg,
+    number,
+    progress_of,
+    start_jax,
+    subparser,
+)
 
-__all__ = ["number", "build_parser", "main", "load_any", "write_report", "HelpFormatter",
-           "OPTIMIZE_EPILOG", "add_optimize_arguments", "run_optimize", "run_guarded",
-           "BENCH_HARNESS"]
-
-BENCH_HARNESS = REPO / "benchmarks" / "harness.py"
-"""The benchmark harness of a source checkout (absent from an installed package)."""
-
-
-# ----------------------------------------------------------------------------- options
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """Descriptions and epilogs as written (examples keep their lines), and "(default: X)"
-    after every option's help unless the help already says its default or it has none."""
-
-    def _get_help_string(self, action):
-        text = action.help or ""
-        if "default" in text or any(action.default is v for v in (None, False, argparse.SUPPRESS)):
-            return text
-        return super()._get_help_string(action)
-
-
-def number(name, integer=False, minimum=0.0, open_lo=True):
-    """argparse ``type`` for a finite number (``integer``: an int) above ``minimum``
-    (``open_lo``: strictly above, else at least); the error names the option and range."""
-
-    def conv(text):
-        try:
-            v = int(text) if integer else float(text)
-        except ValueError as exc:
-            kind = "an integer" if integer else "a number"
-            raise argparse.ArgumentTypeError(f"{name} = {text!r} is not {kind}") from exc
-        bad = (v <= minimum if open_lo else v < minimum) or v != v or v == float("inf")
-        if bad:
-            rng = f"> {minimum:g}" if open_lo else f">= {minimum:g}"
-            raise argparse.ArgumentTypeError(f"{name} = {text!r}; allowed range: {rng} (finite)")
-        return v
-
-    return conv
-
-
-def _count(name, minimum=1):
-    return number(name, integer=True, minimum=minimum, open_lo=False)
-
-
-def _nonneg(name):
-    return number(name, minimum=0.0, open_lo=False)
-
-
-def _enable_x64():
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-
-
-def _start_jax():
-    """One CPU device per core (before any JAX computation), then float64."""
-    from trackjax.batch import use_all_cores
-
-    n = use_all_cores()
-    _enable_x64()
-    return n
-
-
-def _progress(args):
-    from trackjax.progress import Progress
-
-    return Progress(quiet=getattr(args, "quiet", False))
-
-
-def _add_quiet(p) -> None:
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress messages or bars (results are still printed)")
-
-
-def _parser(sub, name, help, epilog, description=None):
-    return sub.add_parser(name, help=help, description=description or help[:1].upper() + help[1:],
-                          epilog="example:\n" + epilog, formatter_class=HelpFormatter)
+__all__ = ["add_simulate"]
 
 
 # ----------------------------------------------------------------------------- presets
@@ -382,7 +298,7 @@ _QC_UNITS = {"dlc": "-", "body_acc_rms": "m/s^2", "body_acc_wk_rms": "m/s^2",
 
 
 def _cmd_simulate_quarter_car(args) -> int:
-    _enable_x64()
+    enable_x64()
     import numpy as np
 
     from trackjax.metrics.vehicles import QUARTER_CAR_OUTPUTS, quarter_car_metrics
@@ -397,7 +313,7 @@ def _cmd_simulate_quarter_car(args) -> int:
     _road_dx(args)
     n = _n_steps(args)
     _check_save(args, "quarter_car", n)
-    say = _progress(args)
+    say = progress_of(args)
     params = quarter_car_preset(args.preset, strut=args.strut)
     model = QuarterCar()
     speed = args.speed_kmh / 3.6
@@ -468,7 +384,7 @@ _TRACKED_UNITS = {"D_rms": "m", "D_rms_front": "m", "F_rms": "N", "F_ratio": "-"
 def _cmd_simulate_tracked(args) -> int:
     """Seed 001's in-plane tracked vehicle; metrics of trackjax.metrics.vehicles.tracked_metrics
     (worst road wheel per seed; seed 001 Table 1), outputs every 5 steps as in seed 001."""
-    _start_jax()
+    start_jax()
     import jax
     import numpy as np
 
@@ -481,7 +397,7 @@ def _cmd_simulate_tracked(args) -> int:
     _road_dx(args)
     n = _n_steps(args)
     _check_save(args, "inplane", n)
-    say = _progress(args)
+    say = progress_of(args)
     params = inplane_preset(args.preset)
     model = InplaneModel()
     x = np.asarray(params.stations, dtype=float)
@@ -546,7 +462,7 @@ def _platform_metrics(o, dt, settle):
 
 def _cmd_simulate_platform(args) -> int:
     """Seed 002's 2S1 platform (bounce, pitch, roll, two tracks)."""
-    _start_jax()
+    start_jax()
     import jax
     import numpy as np
 
@@ -565,7 +481,7 @@ def _cmd_simulate_platform(args) -> int:
     _road_dx(args)
     n = _n_steps(args)
     _check_save(args, "platform", n)
-    say = _progress(args)
+    say = progress_of(args)
     params = platform_preset(args.config, name=args.preset)
     model = PlatformModel()
     x = np.asarray(params.stations, dtype=float)
@@ -597,7 +513,8 @@ def _cmd_simulate_platform(args) -> int:
     return 0
 
 
-def _add_simulate(simsub) -> None:
+def add_simulate(simsub) -> None:
+    """The ``simulate`` subcommands (quarter-car, tracked, platform) on ``simsub``."""
     from trackjax.montecarlo import ROAD_METHODS
     from trackjax.papers.seed001 import MEASURED
     from trackjax.road import ISO8608_GQ0
@@ -631,7 +548,7 @@ def _add_simulate(simsub) -> None:
                             "--speed-kmh 20 --seeds 4"),
     }
     for vehicle, d in common.items():
-        p = _parser(simsub, vehicle, d["help"] + ": Monte Carlo over roads, metrics table",
+        p = subparser(simsub, vehicle, d["help"] + ": Monte Carlo over roads, metrics table",
                     d["ex"])
         p.add_argument("--preset", default=d["preset"],
                        help=f"parameter preset (name in trackjax/presets/ or a .toml path; "
@@ -667,15 +584,15 @@ def _add_simulate(simsub) -> None:
                             "position on)")
         g.add_argument("--obstacle-base", type=number("--obstacle-base"), default=0.142,
                        help="triangle base length [m]")
-        g.add_argument("--obstacle-height", type=_nonneg("--obstacle-height"), default=0.071,
+        g.add_argument("--obstacle-height", type=nonneg("--obstacle-height"), default=0.071,
                        help="triangle height [m]")
-        g.add_argument("--obstacle-smooth", type=_nonneg("--obstacle-smooth"), default=0.0,
+        g.add_argument("--obstacle-smooth", type=nonneg("--obstacle-smooth"), default=0.0,
                        help="triangle corner rounding width [m] (0: sharp)")
         g.add_argument("--wavelength", type=number("--wavelength"), default=2.0,
                        help="sine wavelength [m]")
-        g.add_argument("--amplitude", type=_nonneg("--amplitude"), default=0.05,
+        g.add_argument("--amplitude", type=nonneg("--amplitude"), default=0.05,
                        help="sine amplitude (half peak-to-peak) [m]")
-        g.add_argument("--obstacle-at", type=_nonneg("--obstacle-at"), default=None,
+        g.add_argument("--obstacle-at", type=nonneg("--obstacle-at"), default=None,
                        help="time at which the leading wheel reaches the obstacle [s] "
                             "(default: --settle + 0.5 s)")
         if vehicle == "platform":
@@ -684,14 +601,14 @@ def _add_simulate(simsub) -> None:
         r = p.add_argument_group("run")
         r.add_argument("--speed-kmh", type=number("--speed-kmh"), default=d["speed"],
                        help="forward speed [km/h]")
-        r.add_argument("--seeds", type=_count("--seeds"), default=d["seeds"],
+        r.add_argument("--seeds", type=count("--seeds"), default=d["seeds"],
                        help="road seeds (random roads or profile segments) [-]; 1 for "
                             f"--road obstacle (default: {d['seeds']})")
-        r.add_argument("--seed", type=_count("--seed", minimum=0), default=0,
+        r.add_argument("--seed", type=count("--seed", minimum=0), default=0,
                        help="base random seed of the road seeds [-]")
         r.add_argument("--duration", type=number("--duration"), default=d["duration"],
                        help="simulated time per run [s]")
-        r.add_argument("--settle", type=_nonneg("--settle"), default=d["settle"],
+        r.add_argument("--settle", type=nonneg("--settle"), default=d["settle"],
                        help="start-up time left out of the metrics [s]")
         r.add_argument("--dt", type=number("--dt"), default=1e-3,
                        help="RK4 step [s] (checked against the model's stability limit)")
@@ -710,449 +627,7 @@ def _add_simulate(simsub) -> None:
         o.add_argument("--save-outputs", default=None,
                        help="outputs to save, comma-separated (default: all the model "
                             "returns; names in trackjax.histories.OUTPUT_UNITS)")
-        o.add_argument("--save-every", type=_count("--save-every"), default=1,
+        o.add_argument("--save-every", type=count("--save-every"), default=1,
                        help="keep every N-th step in the saved histories [-]")
-        _add_quiet(o)
+        add_quiet(o)
         p.set_defaults(func=d["cmd"], iso_dx=d["iso_dx"], obstacle_dx=d["obstacle_dx"])
-
-
-# ----------------------------------------------------------------------------- reproduce
-def _cmd_seed003(args) -> int:
-    _enable_x64()
-    from trackjax.papers import seed003
-    from trackjax.reproduce import seed003 as report
-
-    with _progress(args) as pr:
-        res = seed003.run(n_seeds=args.seeds, duration=args.duration, dt=args.dt, progress=pr)
-    print(f"table written: {report.write(res, Path(args.out))}")
-    return 0
-
-
-def _cmd_seed001(args) -> int:
-    _start_jax()
-    from trackjax.papers import seed001
-    from trackjax.reproduce import seed001 as report
-
-    kw = {"n_seeds": args.seeds, "duration": args.duration, "dt": args.dt,
-          "settle": args.settle, "data_dir": args.data}
-    cfg = (seed001.small_config(**{k: v for k, v in kw.items() if k in ("data_dir",)})
-           if args.small else seed001.Config(**kw).validate())
-    with _progress(args) as pr:
-        res = seed001.run(config=cfg, progress=pr)
-    for path in report.write(res, Path(args.out)):
-        print(f"written: {path}")
-    return 0
-
-
-def _cmd_seed000(args) -> int:
-    _start_jax()
-    from trackjax.papers import seed000
-    from trackjax.reproduce import seed000 as report
-
-    cfg = seed000.small_config() if args.small else seed000.Config(duration=args.duration)
-    with _progress(args) as pr:
-        res = seed000.run(config=cfg, progress=pr)
-    print(f"written: {report.write(res, Path(args.out))}")
-    return 0
-
-
-def _cmd_seed002(args) -> int:
-    _start_jax()
-    from trackjax.papers import seed002
-    from trackjax.reproduce import seed002 as report
-
-    cfg = seed002.small_config() if args.small else seed002.Config(dt=args.dt)
-    with _progress(args) as pr:
-        res = seed002.run(config=cfg, progress=pr,
-                          sensitivity=not (args.small or args.no_sensitivity))
-    for c in res["claims"]:
-        print(f"[{c['verdict']}] {c['claim']}: {c['ours']}")
-    for path in report.write(res, Path(args.out)):
-        print(f"written: {path}")
-    return 0
-
-
-def _cmd_halfcar(args) -> int:
-    _start_jax()
-    from trackjax.papers import halfcar_validation as hv
-    from trackjax.reproduce import halfcar_validation as report
-
-    with _progress(args) as pr:
-        res = hv.run(data_dir=args.data, files=args.files, progress=pr)
-    if res is None:
-        print(f"half-car data not found under {args.data or hv.default_data_dir()}: skipped")
-        return 0
-    print(f"written: {report.write(res, Path(args.out))}")
-    return 0
-
-
-def _out(p) -> None:
-    p.add_argument("--out", default="docs", help="folder for the report and figures")
-    _add_quiet(p)
-
-
-def _add_reproduce(repsub) -> None:
-    s3 = _parser(repsub, "seed003", "seed 003: DLC of Model 1 vs 2 over road class, speed, mass",
-                 "trackjax reproduce seed003 --seeds 16 --duration 20 --out /tmp/docs")
-    s3.add_argument("--seeds", type=_count("--seeds"), default=64, help="road seeds [-]")
-    s3.add_argument("--duration", type=number("--duration"), default=60.0,
-                    help="run length [s]")
-    s3.add_argument("--dt", type=number("--dt"), default=1e-3, help="RK4 step [s]")
-    _out(s3)
-    s3.set_defaults(func=_cmd_seed003)
-
-    s1 = _parser(repsub, "seed001", "seed 001: tracked-vehicle ride safety, sweeps of tube "
-                 "diameter, charge and tensioner pressure (Figs. 8-14)",
-                 "trackjax reproduce seed001 --small --out /tmp/docs")
-    s1.add_argument("--seeds", type=_count("--seeds", minimum=2), default=32,
-                    help="road seeds per point [-] (>= 2)")
-    s1.add_argument("--duration", type=number("--duration"), default=8.0, help="run length [s]")
-    s1.add_argument("--settle", type=_nonneg("--settle"), default=1.0,
-                    help="start-up time left out [s]")
-    s1.add_argument("--dt", type=number("--dt"), default=1e-3, help="RK4 step [s]")
-    s1.add_argument("--data", default=None,
-                    help="shared data folder (default: $TRACKJAX_SHARED_DATA or ../shared/data)")
-    s1.add_argument("--small", action="store_true", help="tiny size (smoke test)")
-    _out(s1)
-    s1.set_defaults(func=_cmd_seed001)
-
-    s0 = _parser(repsub, "seed000", "seed 000: sinusoidal inputs, frequency response and ride "
-                 "comfort of the seed-000 vehicle", "trackjax reproduce seed000 --small")
-    s0.add_argument("--duration", type=number("--duration"), default=10.0,
-                    help="run length [s]")
-    s0.add_argument("--small", action="store_true", help="tiny size (smoke test)")
-    _out(s0)
-    s0.set_defaults(func=_cmd_seed000)
-
-    s2 = _parser(repsub, "seed002", "seed 002: 2S1 platform, torsion bars vs spiral-spring "
-                 "packs over a one-sided obstacle, absorbed power / RCAP, claims table",
-                 "trackjax reproduce seed002 --no-sensitivity --out /tmp/docs")
-    s2.add_argument("--dt", type=number("--dt"), default=1e-3, help="RK4 step [s]")
-    s2.add_argument("--no-sensitivity", action="store_true",
-                    help="skip the runs with alternative spring-pack estimates")
-    s2.add_argument("--small", action="store_true", help="tiny size (smoke test)")
-    _out(s2)
-    s2.set_defaults(func=_cmd_seed002)
-
-    hc = _parser(repsub, "halfcar", "the in-plane model against the half-car drop rig "
-                 "(measured data, skipped when absent)", "trackjax reproduce halfcar --out /tmp")
-    hc.add_argument("--data", default=None, help="half_car_rig folder "
-                    "(default: ../shared/data/half_car_rig)")
-    hc.add_argument("--files", nargs="*", default=None,
-                    help="file names in that folder (default: every .lvm)")
-    _out(hc)
-    hc.set_defaults(func=_cmd_halfcar)
-
-
-# ----------------------------------------------------------------------------- calibrate
-def load_any(path, fmt="auto", columns=None):
-    """Load a strut-rig record: native CSV, damper-dyno CSV, or any CSV via a column map."""
-    from trackjax.identify.data import load_csv, load_damper_dyno, load_native, parse_column_map
-
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"DATA = {str(path)!r} is not a file")
-    if columns:
-        return load_csv(path, parse_column_map(columns))
-    if fmt == "auto":
-        with open(path) as fh:
-            head = fh.readline()
-            while head.startswith("#"):
-                head = fh.readline()
-        if head.strip().startswith("Timestamp") or "Force (N)" in head:
-            fmt = "dyno"
-        elif "time_s" in head:
-            fmt = "native"
-        else:
-            raise ValueError(
-                f"cannot tell the format of {path.name} from its header {head.strip()[:80]!r}; "
-                "allowed: native (time_s,displacement_m,force_N[,temperature_C,pressure_Pa]), "
-                "damper-dyno CSV, or any CSV with --columns 'time=NAME:UNIT,...'"
-            )
-    if fmt == "dyno":
-        return load_damper_dyno(path)
-    if fmt == "native":
-        return load_native(path)
-    raise ValueError(f"--format {fmt!r} needs --columns for a generic CSV")
-
-
-def write_report(result, path) -> Path:
-    """The calibration report (``result.report``) as JSON, written atomically."""
-    from trackjax._io import write_json
-
-    return write_json(path, result.report, indent=1)
-
-
-def _check_rig_preset(model, preset) -> None:
-    from trackjax.presets import available_presets, load_preset
-
-    if model != "strut" or preset in ("gas_damper", "gas-damper"):
-        return
-    fits = [p for p in available_presets() if "unit" in load_preset(p)]
-    try:
-        ok = "unit" in load_preset(preset)
-    except ValueError:
-        ok = False
-    if not ok:
-        raise ValueError(f"--preset = {preset!r} has no [unit] table; allowed: gas_damper, "
-                         f"{', '.join(fits)} or a .toml path with a [unit] table")
-
-
-def _cmd_calibrate(args) -> int:
-    _enable_x64()
-    from trackjax.identify.loop import close_the_loop, make_rig
-
-    _check_rig_preset(args.model, args.preset)
-    rec = load_any(args.data, args.format, args.columns)
-    fit_offset = True if args.fit_offset else (not rec.meta.get("displacement_zero_known", True))
-    rig = make_rig(args.model, args.preset, fit_offset)
-    win = None
-    if args.smooth_hz:
-        from trackjax.identify.rig import default_window
-
-        win = default_window(1.0 / rec.dt, 3, args.smooth_hz)
-    with _progress(args) as pr:
-        res = close_the_loop(rec, rig=rig, n_starts=args.starts, max_effects=args.max_effects,
-                             split_mode=args.split, smooth_window=win, progress=pr)
-    write_report(res, args.report)
-    r = res.report
-    print(f"effects added: {', '.join(r['effects_added']) or '(none)'}")
-    print(f"NRMSE train    {r['nrmse_train_before']:.4f} -> {r['nrmse_train_after']:.4f}")
-    print(f"NRMSE hold-out {r['nrmse_holdout_before']:.4f} -> {r['nrmse_holdout_after']:.4f}")
-    print(f"outcome: {r['outcome']}")
-    print(f"report written: {args.report}")
-    if args.plots:
-        from trackjax.plots import calibration_figures
-
-        for p in calibration_figures(res, Path(args.plots)):
-            print(f"figure written: {p}")
-    return 0
-
-
-def _add_calibrate(cal) -> None:
-    cal.add_argument("data",
-                     help="data file (native CSV, damper-dyno CSV, .lvm, or CSV + --columns)")
-    cal.add_argument("--columns", default=None,
-                     help="column map 'time=NAME:UNIT,displacement=NAME:UNIT,force=NAME:UNIT' "
-                          "(default: none, the format is read from the header)")
-    cal.add_argument("--format", default="auto", choices=("auto", "native", "dyno", "csv"),
-                     help="record format (auto: from the header)")
-    cal.add_argument("--model", default="strut", choices=("strut", "quarter-car"),
-                     help="rig model fitted to the record")
-    cal.add_argument("--preset", default="han2017_unit",
-                     help="han2017_unit (seed-001 unit), gas_damper (generic), or a .toml path "
-                          "with a [unit] table (default: han2017_unit)")
-    cal.add_argument("--fit-offset", action="store_true",
-                     help="fit the displacement zero (for data whose zero is unknown)")
-    cal.add_argument("--report", default="report.json", help="report JSON path")
-    cal.add_argument("--plots", default=None,
-                     help="folder for the calibration figures (default: none)")
-    cal.add_argument("--starts", type=_count("--starts"), default=3,
-                     help="multi-start fits per model [-]")
-    cal.add_argument("--max-effects", type=_count("--max-effects", minimum=0), default=3,
-                     help="most candidate effects added [-]")
-    cal.add_argument("--split", default="interleaved", choices=("interleaved", "tail"),
-                     help="hold-out segments interleaved through the record, or its tail")
-    cal.add_argument("--smooth-hz", type=number("--smooth-hz"), default=None,
-                     help="Savitzky-Golay smoothing cutoff for v and a [Hz] (default: 50 Hz)")
-    _add_quiet(cal)
-    cal.set_defaults(func=_cmd_calibrate)
-
-
-# ----------------------------------------------------------------------------- optimize
-OPTIMIZE_EPILOG = """example:
-  trackjax optimize --list
-  trackjax optimize seed003_dlc --tiny --out /tmp/opt
-  python -m optimize default --fresh --quiet"""
-
-
-def add_optimize_arguments(ap) -> None:
-    """The options of ``trackjax optimize`` and ``python -m optimize`` (the same command)."""
-    ap.add_argument("study", nargs="?", default="default",
-                    help="a study TOML file or the name of one in optimize/studies/ "
-                         "(--list shows them)")
-    ap.add_argument("--list", action="store_true",
-                    help="list the studies of optimize/studies/ with their titles and exit")
-    ap.add_argument("--out", default=None,
-                    help="output folder (default: optimize_out/NAME)")
-    ap.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
-    ap.add_argument("--tiny", action="store_true",
-                    help="smoke-test size: 2 seeds, 2 s runs, 3 iterations, 2-point grid")
-    _add_quiet(ap)
-    ap.set_defaults(func=run_optimize)
-
-
-def _print_studies() -> int:
-    from optimize.study import list_studies
-
-    rows = list_studies()
-    width = max(len(n) for n in rows) if rows else 0
-    for name, title in rows.items():
-        print(f"{name:<{width}}  {title}")
-    return 0
-
-
-def run_optimize(args) -> int:
-    """Run one optimize/ study end to end (results.json, report.md, figures in args.out)
-    and print the optimum against the baseline design (``--list``: the studies)."""
-    if args.list:
-        return _print_studies()
-    from optimize.study import load_study, reduce_study
-
-    st = load_study(args.study)  # ValueError naming the study and the allowed names/keys
-    _start_jax()
-    from optimize import report
-    from optimize.study import run_study
-
-    if args.tiny:
-        st = reduce_study(st, "tiny")
-    st["_file"] = args.study if args.study.endswith(".toml") else f"{args.study}"
-    out = args.out or f"optimize_out/{st['name']}"
-    t0 = time.time()
-    with _progress(args) as pr:
-        res = run_study(st, out, progress=pr, resume=not args.fresh)
-    res["study"]["_file"] = st["_file"]
-    md = report.write(res, out)
-    print(f"\n== {st['name']}: {st.get('title', '')}  ({time.time() - t0:.0f} s)")
-    if res["kind"] == "d_sweep":
-        for r in res["rows"]:
-            print(f"  {r['metric']:6s} {r['speed_kmh']:4.0f} km/h: gradient d = "
-                  f"{r['grad_d_mm']:.3f} mm, sweep minimum {r['grid_min_d_mm']:g} mm "
-                  f"(step {r['grid_step_mm']:g}): within one step: {r['within_one_step']}")
-    else:
-        _print_optimum(res)
-    print(f"  results: {out}/results.json, report: {md}")
-    return 0
-
-
-def _print_optimum(res) -> None:
-    names = [v["name"] for v in res["variables"]]
-    units = {v["name"]: (v["scale"], v["unit"]) for v in res["variables"]}
-    print(f"  {'':10s}" + "".join(f"{n + ' [' + units[n][1] + ']':>16s}" for n in names)
-          + f"{'J':>12s}")
-    for key in ("baseline", "optimum"):
-        x = res[key]["x"]
-        print(f"  {key:10s}" + "".join(f"{xi * units[n][0]:16.4g}" for n, xi in
-                                       zip(names, x, strict=True))
-              + f"{res[key]['J']:12.5g}")
-    keys = list(res["terms"]) + [k for k in res["constraints"] if k not in res["terms"]]
-    for cond in res["baseline"]["metrics"]:
-        b, o = res["baseline"]["metrics"][cond], res["optimum"]["metrics"][cond]
-        print(f"  {cond:10s}" + "  ".join(f"{k}: {b[k]:.4g} -> {o[k]:.4g}"
-                                          + (f" (limit {res['constraints'][k]:g})"
-                                             if k in res["constraints"] else "")
-                                          for k in keys))
-    c = res["comparison"]
-
-    def n(v):
-        return "not reached" if v is None else f"{v:.0f}"
-
-    print(f"  simulations to within 1 % of the best J found ({c['J_best']:.5g}): gradient "
-          f"{n(c['gradient_all_starts'])}, grid {n(c['grid'])}, Nelder-Mead "
-          f"{n(c['nelder_mead'])} (forward-simulation equivalents; a gradient "
-          f"evaluation = {res['grad_cost']['grad_cost']:.2f} forward)")
-    if "comfort_limit" in res:
-        cl = res["comfort_limit"]
-        for key in ("baseline", "optimum"):
-            print(f"  highest speed with {cl['metric']} <= {cl['limit']:g} ({key}): "
-                  f"{n(cl[key]['limit_speed_kmh'])} km/h; constraints also met: "
-                  f"{n(cl[key]['limit_speed_feasible_kmh'])} km/h")
-
-
-# ----------------------------------------------------------------------------- bench
-def _cmd_bench(args) -> int:
-    """Run benchmarks/harness.py (a source checkout only) in a child process."""
-    if not BENCH_HARNESS.is_file():
-        print("trackjax bench: error: the benchmarks ship with the source tree, not with the "
-              f"installed package ({BENCH_HARNESS} is absent); allowed: run it from a clone of "
-              "the repository (python benchmarks/harness.py)", file=sys.stderr)
-        return 2
-    cmd = [sys.executable, str(BENCH_HARNESS)]
-    cmd += ["--help"] if args.harness_help else ["--workload", args.name, *args.harness_args]
-    return subprocess.call(cmd)
-
-
-def _add_bench(b) -> None:
-    b.add_argument("name", nargs="?", default="quarter_car",
-                   help="workload: quarter_car, tracked or all (default: quarter_car)")
-    b.add_argument("--harness-help", action="store_true",
-                   help="show the harness's own options (--quick, --sizes, --methods, ...)")
-    b.set_defaults(func=_cmd_bench, harness_args=[])
-
-
-# ----------------------------------------------------------------------------- parser
-def _version() -> str:
-    from importlib import metadata
-
-    try:
-        return metadata.version("trackjax")
-    except metadata.PackageNotFoundError:
-        return "unknown (not installed)"
-
-
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="trackjax", formatter_class=HelpFormatter,
-        description="trackjax: differentiable simulation of hydro-pneumatic suspensions of "
-                    "tracked and wheeled vehicles.",
-        epilog="examples:\n  trackjax simulate quarter-car --seeds 8 --duration 20\n"
-               "  trackjax simulate tracked --save tracked.nc\n"
-               "  trackjax optimize --list\n"
-               "  trackjax <command> --help    (options of one command)")
-    ap.add_argument("--version", action="version", version=f"trackjax {_version()}")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    sim = _parser(sub, "simulate", "simulate a vehicle on ISO, measured or obstacle roads",
-                  "trackjax simulate quarter-car --road-class D --save qc.nc")
-    _add_simulate(sim.add_subparsers(dest="vehicle", required=True, metavar="VEHICLE"))
-    rep = _parser(sub, "reproduce", "reproduce a seed paper's study (report and figures)",
-                  "trackjax reproduce seed002 --small --out /tmp/docs")
-    _add_reproduce(rep.add_subparsers(dest="study", required=True, metavar="STUDY"))
-    _add_calibrate(_parser(sub, "calibrate", "fit a strut model to measured data and close "
-                           "the loop (residual, candidate effects, refit)",
-                           "trackjax calibrate ../shared/data/damper_dyno/"
-                           "t1_1_1_18_18_s5_n10_50psi.csv --preset gas_damper "
-                           "--report cal.json --plots cal"))
-    opt = sub.add_parser("optimize", help="run a design study of optimize/studies/ (the same "
-                         "as python -m optimize)", formatter_class=HelpFormatter,
-                         description="Run a design study of optimize/studies/ (the same as "
-                                     "python -m optimize).", epilog=OPTIMIZE_EPILOG)
-    add_optimize_arguments(opt)
-    _add_bench(_parser(sub, "bench", "run the benchmark harness (benchmarks/harness.py, "
-                       "source checkout only); further options go to the harness",
-                       "trackjax bench quarter_car --quick\n"
-                       "  trackjax bench tracked --sizes 1,64 --no-curve"))
-    return ap
-
-
-def run_guarded(func, args, prog="trackjax") -> int:
-    """``func(args)`` with user errors turned into ``prog: error: ...`` and exit status 2.
-
-    The boundary checks raise ValueError naming the option and its allowed values;
-    FloatingPointError is a diverged run; FileNotFoundError a file named on the command
-    line that is not there. Anything else is a bug and keeps its traceback."""
-    try:
-        return int(func(args) or 0)
-    except ValueError as exc:
-        msg = str(exc)
-    except FloatingPointError as exc:
-        msg = f"{exc} (a smaller --dt may help)"
-    except FileNotFoundError as exc:
-        msg = f"file not found: {exc.filename}; allowed: an existing file"
-    print(f"{prog}: error: {msg}", file=sys.stderr)
-    return 2
-
-
-def main(argv=None) -> int:
-    ap = build_parser()
-    args, extra = ap.parse_known_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for provenance
-    if extra:
-        if args.command != "bench":
-            ap.error(f"unrecognized arguments: {' '.join(extra)}")
-        args.harness_args = list(extra)
-    return run_guarded(args.func, args)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
