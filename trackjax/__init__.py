@@ -1,8 +1,12 @@
 """trackjax: a differentiable JAX simulator for hydro-pneumatic suspensions.
 
-Public API (DESIGN.md item 8): the names below, and the public subpackages
+Public API (DESIGN.md item 8): the names below, the public subpackages
 ``trackjax.metrics`` (ride metrics), ``trackjax.identify`` (calibration against measured
-data) and ``trackjax.papers`` (the seed-paper reproductions). Everything else is private;
+data) and ``trackjax.papers`` (the seed-paper reproductions), and the public modules
+``trackjax.adaptive`` (diffrax adaptive and stiff reference solves; imported on demand,
+so that ``import trackjax`` does not load diffrax), ``trackjax.histories`` (time
+histories and per-seed metrics tables to netCDF / CSV) and ``trackjax.progress``
+(progress bars). Everything else is private;
 scripts, optimize/, benchmarks/ and notebooks use only these. docs/architecture.md
 describes the data flow and where each kind of change goes.
 """
