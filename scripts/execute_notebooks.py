@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 import nbformat
-from nbclient import NotebookClient
 from notebook_io import NB, build_notebook
 
 REPO = Path(__file__).resolve().parents[1]
@@ -57,6 +56,8 @@ def execute(name: str, cells: list[str]) -> float:
     os.environ.update(env)  # the kernel inherits the environment
     t0 = time.time()
     try:
+        from nbclient import NotebookClient  # the notebooks extra (pip install ".[notebooks]")
+
         client = NotebookClient(nb, timeout=TIMEOUT_S, kernel_name="python3",
                                 resources={"metadata": {"path": str(NB)}})
         with_dpi = nbformat.v4.new_code_cell(
