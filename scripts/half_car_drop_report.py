@@ -398,7 +398,7 @@ def markdown(results, mass, wall):
         L.append(f"| {r['file']} | {cl} | {cr} | {eff}"
                  f" | {nb:.3f} → {na:.3f} | {mode_cell(r['modes']['final'], 'bounce')} | "
                  f"{mode_cell(r['modes']['final'], 'roll')} |")
-    L += ["", "c: base fit → final model, ± 1-sigma (LM stderr; optimistic by about "
+    L += ["", "c: base fit → final model, ± 1-sigma (least-squares stderr from J^T J; optimistic by about "
           "sqrt(n/n_eff) because the residuals are strongly correlated). Modes of the final "
           "model: eigenvalues of its linear part / a damped sinusoid fitted to the model's "
           "response / the same fit to the measured signal (from 0.3 s after release to "

@@ -8,6 +8,7 @@ import pytest
 from trackjax.identify import drop as D
 from trackjax.identify.fit import nrmse
 from trackjax.identify.loop import split_three
+from trackjax.progress import Progress
 from trackjax.protocols import Rig
 
 T_REL = 0.10  # release time of the synthetic drops [s]
@@ -36,10 +37,26 @@ def noise_floor(data, noise, idx):
     return float(np.sqrt(np.mean([nrmse(noise[i], m[i], idx) ** 2 for i in range(4)])))
 
 
+class Recorder(Progress):
+    """A quiet Progress that records stage messages and ticks (done, total, label)."""
+
+    def __init__(self):
+        super().__init__(quiet=True)
+        self.messages, self.ticks = [], []
+
+    def __call__(self, message):
+        self.messages.append(message)
+
+    def update(self, done, total, label=""):
+        self.ticks.append((done, total, label))
+
+
 @pytest.fixture(scope="module")
 def linear_loop():
     data, noise = synthetic()
-    return D.close_drop_loop(data, candidates=CANDIDATES, fresh_start=False), noise
+    rec = Recorder()
+    res = D.close_drop_loop(data, candidates=CANDIDATES, fresh_start=False, progress=rec)
+    return res, noise, rec
 
 
 def test_modes_match_hand_calculation():
@@ -92,7 +109,7 @@ def test_free_decay_recovers_damped_sinusoid():
 
 
 def test_base_fit_recovers_damping(linear_loop):
-    """Known c within 4 stderr (white noise: the LM stderr is valid) and the rig checks
+    """Known c within 4 stderr (white noise: the J^T J stderr is valid) and the rig checks
     (stiffness scales, gain) within 1 %."""
     fit = linear_loop[0].base_fit
     for name in ("c_LH", "c_RH"):
@@ -103,10 +120,20 @@ def test_base_fit_recovers_damping(linear_loop):
 
 
 def test_loop_adds_nothing_without_an_effect(linear_loop):
-    res, noise = linear_loop
+    res, noise, _ = linear_loop
     assert res.report["effects_added"] == []
     floor = noise_floor(res.data, noise, res.split[2])
     assert res.report["nrmse_after"]["holdout"]["combined"] <= 1.2 * floor
+
+
+def test_loop_reports_progress_with_ticks(linear_loop):
+    """Stage messages through progress(message); the candidate fits of each step through
+    trackjax.progress.tick: 0 of n before, i of n after each candidate."""
+    _, _, rec = linear_loop
+    assert rec.messages[0].startswith("base: validation NRMSE")
+    assert any(m.startswith("  seal_friction: validation NRMSE") for m in rec.messages)
+    n = len(CANDIDATES)
+    assert rec.ticks == [(i, n, "step 1: candidate fits") for i in range(n + 1)]
 
 
 def test_loop_finds_undeclared_coulomb_friction():

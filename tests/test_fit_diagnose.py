@@ -1,4 +1,5 @@
-"""fit.py (Levenberg–Marquardt, uncertainty, BIC) and diagnose.py (residual structure)."""
+"""fit.py (scipy least squares with the jax Jacobian, uncertainty, BIC) and diagnose.py
+(residual structure)."""
 
 import dataclasses
 import json
@@ -198,6 +199,10 @@ def test_bad_input_rejected_with_names():
     y_bad[3] = np.nan
     with pytest.raises(ValueError, match="first 3"):
         fit_least_squares(expo, t, y_bad, EXPO_SPEC, np.arange(50))
+    with pytest.raises(ValueError, match=r"tol = 0.0; allowed: \["):
+        fit_least_squares(expo, t, y, EXPO_SPEC, np.arange(50), tol=0.0)
+    with pytest.raises(ValueError, match="max_iter = 0; allowed"):
+        fit_least_squares(expo, t, y, EXPO_SPEC, np.arange(50), max_iter=0)
 
 
 # ----------------------------------------------------------------------------- diagnose.py

@@ -14,6 +14,7 @@ from trackjax.hydraulics.gas import P_ATM
 from trackjax.hydraulics.strut import HPSUnit
 from trackjax.identify import effects as fx
 from trackjax.identify.data import StrutRecord
+from trackjax.identify.loop import close_the_loop
 from trackjax.identify.rig import (
     GasDamperRig,
     HanUnitRig,
@@ -27,6 +28,7 @@ from trackjax.identify.rig import (
     temperature_ramp,
 )
 from trackjax.presets import load_preset
+from trackjax.progress import Progress
 from trackjax.protocols import Rig
 
 RIGS = {"HanUnitRig": HanUnitRig, "GasDamperRig": GasDamperRig, "QuarterCarRig": QuarterCarRig}
@@ -497,3 +499,38 @@ def test_default_excitations_start_at_rest_and_differ_by_seed():
     spec = np.abs(np.fft.rfft(default_excitation("multisine", duration=20.0)[1]))
     f = np.fft.rfftfreq(20001, 1e-3)
     assert np.sum(spec[(f > 0.4) & (f < 16)] ** 2) > 0.99 * np.sum(spec**2)
+
+
+# ---------------------------------------------------------------- the loop's progress
+class _Recorder(Progress):
+    """A quiet Progress that records stage messages and ticks (done, total, label)."""
+
+    def __init__(self):
+        super().__init__(quiet=True)
+        self.messages, self.ticks = [], []
+
+    def __call__(self, message):
+        self.messages.append(message)
+
+    def update(self, done, total, label=""):
+        self.ticks.append((done, total, label))
+
+
+def test_close_the_loop_ticks_over_candidates():
+    """close_the_loop: a stage line per fit through progress(message), and
+    trackjax.progress.tick over each step's candidate fits (0..n of n). Synthetic gas
+    damper with a 3 ms sensor delay."""
+    rig = GasDamperRig(fit_offset=False)
+    t, x = default_excitation("multisine", seed=2, duration=4.0, fs=250.0, amplitude=0.02,
+                              ramp=0.3)
+    rec = simulate_rig_record(rig.with_effect("sensor_delay"), {"delay": 3e-3}, t, x,
+                              noise_std=2.0, key=jax.random.PRNGKey(1))
+    cands = ("sensor_delay", "seal_friction")
+    bar = _Recorder()
+    res = close_the_loop(rec, rig=rig, candidates=cands, n_starts=1, max_effects=1,
+                         progress=bar)
+    assert res.report["effects_added"] == ["sensor_delay"]
+    assert bar.ticks == [(i, 2, "step 1: candidate fits") for i in range(3)]
+    assert bar.messages[0].startswith("base fit: GasDamperRig")
+    assert sum(m.startswith("  candidate ") for m in bar.messages) == 2
+    assert bar.messages[-1].startswith("added sensor_delay: hold-out NRMSE")

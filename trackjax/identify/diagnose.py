@@ -1,4 +1,5 @@
-"""Residual diagnostics and the ranking of candidate effects (numpy only).
+"""Residual diagnostics and the ranking of candidate effects (numpy + scipy; nothing here is
+differentiated, so nothing here is jax).
 
 ``diagnose`` describes what structure is left in a fit residual, without naming a model
 effect:
@@ -10,15 +11,17 @@ effect:
   For a signal taking both signs, the conditional mean f is split into odd and even parts
   about 0 (``oddness`` = |f_odd|^2 / (|f_odd|^2 + |f_even - mean|^2) over the samples in the
   symmetric range); odd shapes are classed by the best of sign(s), s, s|s| fitted to the
-  bin means; ``monotonicity`` is the Spearman rank correlation of bin means with centres.
+  bin means; ``monotonicity`` is the Spearman rank correlation of bin means with centres
+  (``scipy.stats.spearmanr``; 0 when it is undefined, e.g. constant means).
 * Spectra (Bendat & Piersol, *Random Data*, 4th ed. 2010, ch. 11): Welch averages of Hann
-  windowed, 50 %-overlapped, mean-removed segments, one-sided density scaling (the same
-  estimator as ``scipy.signal.welch`` / ``csd``), and the coherence
-  gamma^2 = |G_xy|^2 / (G_xx G_yy) with the input. Coherence is "high" above
+  windowed, 50 %-overlapped, mean-removed segments, one-sided density scaling
+  (``scipy.signal.welch``), and the coherence gamma^2 = |G_xy|^2 / (G_xx G_yy) with the input
+  (``scipy.signal.coherence``, same segments; 0 where a density is 0). Coherence is "high" above
   max(0.5, 1 - 0.01^(1/(K-1))) (the 99 % level of the estimate for zero true coherence with
   K segments); ``coherent_fraction`` is the residual power linearly coherent with the input,
   sum(gamma_c^2 G_rr)/sum(G_rr), with the bias-corrected gamma_c^2 = max(0, (gamma^2 - 1/K)
-  / (1 - 1/K)). Spectral peaks: local maxima above 10x the median density; ``excitation_hz`` is the
+  / (1 - 1/K)). Spectral peaks: local maxima above 10x the median density
+  (``scipy.signal.find_peaks``, the 5 highest); ``excitation_hz`` is the
   input's PSD peak (Gaussian-interpolated); a harmonic m is reported when a residual peak
   lies within one bin of m * excitation_hz (m <= 5).
 * Loop area: the closed integral of residual d(displacement) (trapezoid = shoelace formula)
@@ -34,7 +37,7 @@ effect:
   correlation peak of a finite record of low-frequency content is not symmetric); positive
   lag = the measurement lags the model [s].
 * Whiteness: sample autocorrelation and Ljung & Box (1978)
-  Q = n(n+2) sum_{k<=h} rho_k^2/(n-k), h = min(20, n//5), p from chi^2_h.
+  Q = n(n+2) sum_{k<=h} rho_k^2/(n-k), h = min(20, n//5), p = ``scipy.stats.chi2.sf(Q, h)``.
 * ``structure_score`` = max(max over signals of r2, coherent_fraction), in [0, 1], ~0 for
   white noise.
 
@@ -52,9 +55,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
-from jax.scipy.special import gammaincc
+from scipy import signal, stats
 
 from trackjax._io import json_ready
 from trackjax.identify.fit import FitResult
@@ -75,18 +79,27 @@ HANN_OVERLAP = 1.056  # K / K_eff for Hann windows at 50 % overlap (Welch 1967)
 
 
 # ----------------------------------------------------------------------------- spectra
-def _welch(x, y, fs, nperseg):
-    """One-sided Welch cross-spectral density G_xy (density scaling, Hann, 50 % overlap)."""
-    step = nperseg - nperseg // 2
-    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)  # periodic Hann
-    starts = np.arange(0, x.size - nperseg + 1, step)
-    seg = lambda z: np.stack([z[s : s + nperseg] for s in starts])
-    sx, sy = seg(x), seg(y)
-    X = np.fft.rfft((sx - sx.mean(axis=1, keepdims=True)) * win, axis=1)
-    Y = np.fft.rfft((sy - sy.mean(axis=1, keepdims=True)) * win, axis=1)
-    G = (np.conj(X) * Y).mean(axis=0) / (fs * (win**2).sum())
-    G[1 : nperseg // 2 + (nperseg % 2)] *= 2.0  # one-sided: double all but DC (and Nyquist)
-    return np.fft.rfftfreq(nperseg, 1.0 / fs), G, starts.size
+def _segments(n, nperseg):
+    """Number K of Welch segments of length nperseg at 50 % overlap in n samples."""
+    return (n - nperseg) // (nperseg - nperseg // 2) + 1
+
+
+def _welch_kw(fs, nperseg):
+    return dict(fs=fs, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
+                detrend="constant")
+
+
+def _psd(x, fs, nperseg):
+    """One-sided Welch PSD (scipy.signal.welch: Hann, 50 % overlap, mean removed)."""
+    return signal.welch(x, scaling="density", **_welch_kw(fs, nperseg))
+
+
+def _coherence(x, y, fs, nperseg):
+    """Magnitude-squared coherence (scipy.signal.coherence, same segments as _psd); 0 where
+    a density vanishes (scipy gives NaN there)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = signal.coherence(x, y, **_welch_kw(fs, nperseg))[1]
+    return np.where(np.isfinite(c), c, 0.0)
 
 
 def _bands(f, ok, coh):
@@ -104,9 +117,11 @@ def _bands(f, ok, coh):
 
 
 def _peaks(f, p, n_max=5):
-    thr = 10.0 * np.median(p[1:]) if p.size > 2 else np.inf
-    i = np.flatnonzero((p[1:-1] > p[:-2]) & (p[1:-1] >= p[2:]) & (p[1:-1] > thr)) + 1
-    i = i[np.argsort(p[i])[::-1][:n_max]]
+    """Frequencies of the n_max highest local maxima of p above 10x its median (no DC)."""
+    if p.size <= 2:
+        return []
+    i, props = signal.find_peaks(p, height=10.0 * np.median(p[1:]))
+    i = i[np.argsort(props["peak_heights"])[::-1][:n_max]]
     return [float(v) for v in f[np.sort(i)]]
 
 
@@ -136,8 +151,12 @@ def _wls_r2(g, m, w):
     return 1.0 - float(np.sum((y - X @ coef) ** 2)) / tot if tot > 0 else 0.0
 
 
-def _rank(a):
-    return np.argsort(np.argsort(a)).astype(float)
+def _spearman(a, b) -> float:
+    """Spearman rank correlation (scipy.stats.spearmanr); 0 when undefined (constant)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", stats.ConstantInputWarning)
+        rho = float(stats.spearmanr(a, b).statistic)
+    return rho if math.isfinite(rho) else 0.0
 
 
 def _structure(s, r, name, n_bins) -> SignalStructure:
@@ -161,8 +180,7 @@ def _structure(s, r, name, n_bins) -> SignalStructure:
     sc = s - s.mean()
     lin = float((sc @ (r - rm)) ** 2 / ((sc @ sc) * tot)) if tot > 0 and sc @ sc > 0 else 0.0
     r2_lin = adj(lin, 2)
-    mono = float(np.corrcoef(_rank(centres), _rank(means))[0, 1]) if B > 2 else 0.0
-    mono = mono if math.isfinite(mono) else 0.0
+    mono = _spearman(centres, means) if B > 2 else 0.0
     odd = None
     S = min(-s.min(), s.max())
     inside = np.abs(s) <= S
@@ -347,13 +365,13 @@ def diagnose(residual, t, signals: dict, input_signal=None, measured=None, model
     if nperseg is None:
         nperseg = int(min(8192, max(16, 2 ** int(math.floor(math.log2(max(n / 8, 1)))))))
     nperseg = min(int(nperseg), n)
-    f, Grr, K = _welch(r, r, fs, nperseg)
-    psd = Grr.real
+    f, psd = _psd(r, fs, nperseg)
+    K = _segments(n, nperseg)
     peaks = _peaks(f, psd)
     exc_src = input_signal if input_signal is not None else signals.get("displacement")
     f_exc, harmonics = None, []
     if exc_src is not None:
-        Gxx = _welch(np.asarray(exc_src, float), np.asarray(exc_src, float), fs, nperseg)[1].real
+        Gxx = _psd(np.asarray(exc_src, float), fs, nperseg)[1]
         df, j = f[1] - f[0], 1 + int(np.argmax(Gxx[1:]))
         if Gxx[j] > 0:
             f_exc = float(f[j])
@@ -367,10 +385,7 @@ def diagnose(residual, t, signals: dict, input_signal=None, measured=None, model
     coh, thr, bands, cfrac = None, None, [], 0.0
     if input_signal is not None:
         u = np.asarray(input_signal, dtype=float)
-        Guu = _welch(u, u, fs, nperseg)[1].real
-        Gur = _welch(u, r, fs, nperseg)[1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            coh = np.where((Guu > 0) & (psd > 0), np.abs(Gur) ** 2 / (Guu * psd), 0.0)
+        coh = _coherence(u, r, fs, nperseg)
         k_eff = K / HANN_OVERLAP
         thr = max(0.5, 1.0 - 0.01 ** (1.0 / max(k_eff - 1.0, 1.0)))
         bands = _bands(f, coh >= thr, coh)
@@ -387,7 +402,7 @@ def diagnose(residual, t, signals: dict, input_signal=None, measured=None, model
     h = max(1, min(20, n // 5))
     acf = _acf(r, h)
     q = float(n * (n + 2) * np.sum(acf[1:] ** 2 / (n - np.arange(1, h + 1))))
-    p = float(gammaincc(0.5 * h, 0.5 * q))
+    p = float(stats.chi2.sf(q, h))
     score = max([st.r2 for st in structs.values()] + [cfrac])
     return Diagnosis(
         rms=float(np.sqrt(np.mean(r**2))), n=n, dt=dt, signals=structs, freqs=f, psd=psd,

@@ -67,6 +67,7 @@ from trackjax.identify.diagnose import diagnose, explain_remaining, rank_candida
 from trackjax.identify.fit import FitResult, fit_least_squares, nrmse
 from trackjax.identify.loop import split_three
 from trackjax.identify.params import ParamSpec
+from trackjax.progress import tick
 from trackjax.protocols import Model
 from trackjax.simulate import simulate
 
@@ -79,6 +80,8 @@ RIG = {"m_body": 433.0, "i_roll": 82.7, "m_unsprung": 56.1, "k_s": 20.5e3, "k_t"
 CHANNELS = ("sprung_LH", "sprung_RH", "unsprung_LH", "unsprung_RH")
 OFFSETS = tuple(f"off_{c}" for c in CHANNELS)
 BASE_PHYSICS = ("c_LH", "c_RH", "k_s_scale", "k_t_scale", "gain_unsprung")
+MAX_ITER = 150  # trial evaluations per start: the seal_friction refit of centre_undamped
+# needs ~100 to meet scipy's ftol (at 40 it stopped at twice the converged cost)
 P = ParamSpec
 DROP_EFFECTS = {
     "seal_friction": {
@@ -368,9 +371,11 @@ def _inside(v, s):  # a start value that ran to a bound (log: 0, logit: an end),
 
 
 def fit_drop(rig: HalfCarDropRig, data: DropData, split, *, n_starts=2, seed=0, init=None,
-             max_iter=40) -> tuple[FitResult, dict]:
-    """Weighted LM fit on the train segments; returns (FitResult, errors). The result's
-    ``nrmse_holdout`` is replaced by the combined VALIDATION NRMSE (what ranking uses)."""
+             max_iter=MAX_ITER) -> tuple[FitResult, dict]:
+    """Weighted least-squares fit (fit_least_squares) on the train segments; returns
+    (FitResult, errors). The result's ``nrmse_holdout`` is replaced by the combined
+    VALIDATION NRMSE (what ranking uses). max_iter: trial evaluations per start
+    (``MAX_ITER``)."""
     rig.check_data(data)
     spec = rig.param_spec(data)
     if init:
@@ -437,8 +442,10 @@ class DropLoopResult(NamedTuple):
 
 def close_drop_loop(data: DropData, rig: HalfCarDropRig | None = None, *, candidates=None,
                     n_starts=2, max_effects=3, min_rel_improvement=0.02, fresh_start=True,
-                    seed=0, max_iter=40, progress=None) -> DropLoopResult:
-    """Base fit, then add the best qualifying candidate while one qualifies (docstring)."""
+                    seed=0, max_iter=MAX_ITER, progress=None) -> DropLoopResult:
+    """Base fit, then add the best qualifying candidate while one qualifies (docstring).
+    progress: ``progress(message)`` per stage (None: silent) and ``trackjax.progress.tick``
+    over the candidate fits of each step (a bar with ETA for a ``Progress``)."""
     t0, say, rig = time.time(), progress or (lambda m: None), rig or HalfCarDropRig()
     split = split_three(data.n, 10, "interleaved")
     pool = rig.available(data) if candidates is None else list(candidates)
@@ -455,7 +462,9 @@ def close_drop_loop(data: DropData, rig: HalfCarDropRig | None = None, *, candid
         fits: dict[str, FitResult] = {}
         errs: dict[str, dict] = {}
         fresh = {k: v for k, v in fit.theta.items() if k not in BASE_PHYSICS}
-        for name in left:
+        label = f"step {len(steps)}: candidate fits"
+        tick(progress, 0, len(left), label)
+        for i_c, name in enumerate(left):
             for init in (fit.theta, fresh) if fresh_start else (fit.theta,):
                 try:
                     f, e = fit_drop(cur.with_effect(name), data, split, n_starts=1,
@@ -467,6 +476,7 @@ def close_drop_loop(data: DropData, rig: HalfCarDropRig | None = None, *, candid
                     fits[name], errs[name] = f, e
             if name in fits:
                 say(f"  {name}: validation NRMSE {fits[name].nrmse_holdout:.4g}")
+            tick(progress, i_c + 1, len(left), label)
         ranking = rank_candidates(fit, fits, min_rel_improvement)
         steps[-1]["candidates"] = [c.to_dict() for c in ranking]
         best = next((c for c in ranking if c.qualifies), None)

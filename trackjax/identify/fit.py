@@ -1,4 +1,5 @@
-"""Least-squares identification: Levenberg–Marquardt on unconstrained parameters.
+"""Least-squares identification: scipy's trust-region least squares (exact jax Jacobian)
+on unconstrained parameters.
 
 Problem. Given ``predict(theta, data) -> (N,)`` (the model output over the whole record),
 the measured record ``m`` (N,) and ParamSpecs, minimise over the free parameters
@@ -9,19 +10,22 @@ where ``theta(u)`` is the per-parameter map of params.py (log: exp(u); logit:
 lo + (hi-lo)/(1+exp(-u)); none: u), so every trial point respects the bounds. Only the
 training indices enter F: hold-out samples are never read by the fit (they may be NaN).
 
-Algorithm. Levenberg (1944) / Marquardt (1963) damped Gauss–Newton, as in Nocedal & Wright,
-*Numerical Optimization* (2006) ch. 10: solve (J^T J + mu D) h = -J^T r with Marquardt's
-diagonal scaling D = diag(J^T J), kept as the running maximum (Moré 1978) so a column that
-vanishes keeps a positive weight. The damping follows Nielsen (1999), "Damping parameter in
-Marquardt's method" (IMM-REP-1999-05): gain ratio rho = (F(u) - F(u+h)) / (L(0) - L(h));
-accept when rho > 0 and set mu *= max(1/3, 1 - (2 rho - 1)^3), nu = 2; otherwise
-mu *= nu, nu *= 2. A trial whose cost (or Jacobian) is not finite is rejected like any
-other bad step. Stops when (a) the actual and predicted relative cost reductions are both
-<= tol (MINPACK's ftol test), (b) ||h|| <= tol (||u|| + tol), (c) the largest cosine
-between r and a column of J is <= tol, or (d) max_iter trials are spent (not converged).
-The Jacobian is exact, from jax: ``jacfwd`` when k <= n_train (k tangent passes, the usual
-case of few parameters and a long record), else ``jacrev``; residual and Jacobian are
-jitted once per call and reused by every start.
+Algorithm. ``scipy.optimize.least_squares(method="trf", x_scale="jac")`` on u (no bounds:
+the transforms keep theta inside them): without bounds "trf" is the trust-region
+Gauss-Newton method of Moré (1978), "The Levenberg-Marquardt algorithm: implementation
+and theory" (each step solves min ||J h + r|| subject to ||D h|| <= Delta exactly, by SVD,
+the Levenberg-Marquardt step of the corresponding damping), with Moré's scaling D (running
+maximum of the column norms of J, ``x_scale="jac"``). A trial whose residual is not finite
+shrinks the trust region (scipy: Delta *= 1/4) like any other bad step; a Jacobian that is
+not finite at an accepted point ends that start (not converged) at the last point where it
+was finite. Stops (scipy's tests, all with ``tol``): relative cost reduction <= tol with a
+good model fit (ftol), ||dx|| <= tol (tol + ||x||) (xtol), ||J^T r||_inf <= tol (gtol), or
+``max_iter`` trial evaluations after the start (not converged). The Jacobian passed as
+``jac`` is exact, from jax: ``jacfwd`` when k <= n_train (k tangent passes, the usual case
+of few parameters and a long record), else ``jacrev``; residual and Jacobian are jitted
+once per call and reused by every start. Only they are written in jax (they must be
+differentiable); the optimiser is scipy's. tests/test_scipy_equivalence.py compares it with
+a hand-written Nielsen-damped LM (Nielsen 1999, IMM-REP-1999-05) on the same problems.
 
 Multi-start. Start 0 is the spec values; starts 1.. are drawn from
 ``numpy.random.default_rng(seed)``: log-uniform in [lower, upper] for "log" (default
@@ -58,6 +62,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.optimize import least_squares
 
 from trackjax._io import json_ready
 from trackjax.identify.params import ParamSpec
@@ -66,7 +71,6 @@ __all__ = ["FitResult", "fit_least_squares", "from_unconstrained", "nrmse", "to_
 
 RCOND = 1e-9  # eigenvalue ratio of the scaled J^T J below which a direction is unidentifiable
 NULL_WEIGHT = 0.1  # weight in the near-null eigenvectors that names a parameter
-MU_MAX = 1e30  # damping beyond which the search stops
 
 
 # ----------------------------------------------------------------------------- transforms
@@ -210,7 +214,7 @@ class FitResult:
         return json_ready(dataclasses.asdict(self))
 
 
-# ----------------------------------------------------------------------------- LM core
+# ----------------------------------------------------------------------------- optimiser
 @dataclasses.dataclass
 class _Run:
     u: np.ndarray
@@ -222,60 +226,46 @@ class _Run:
     message: str
 
 
-def _levenberg_marquardt(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
-    """Nielsen-damped LM from u0; returns a _Run, or a string saying why the start failed."""
-    u = np.asarray(u0, dtype=float)
-    r = np.asarray(res_fn(u), dtype=float)
-    if not np.all(np.isfinite(r)):
+class _NonFiniteJacobian(Exception):
+    pass
+
+
+def _trust_region(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
+    """scipy least_squares ("trf", Moré scaling) from u0; a _Run, or why the start failed."""
+    u0 = np.asarray(u0, dtype=float)
+    r0 = np.asarray(res_fn(u0), dtype=float)
+    if not np.all(np.isfinite(r0)):
         return "residual not finite at the start point"
-    J = np.asarray(jac_fn(u), dtype=float)
-    if not np.all(np.isfinite(J)):
+    J0 = np.asarray(jac_fn(u0), dtype=float)
+    if not np.all(np.isfinite(J0)):
         return "Jacobian not finite at the start point"
-    F = 0.5 * float(r @ r)
-    A, g = J.T @ J, J.T @ r
-    dA = np.diag(A).copy()
-    D = np.where(dA > 0, dA, 1.0)
-    mu, nu = 1e-3, 2.0
-    for it in range(1, max_iter + 1):
-        cnorm = np.sqrt(np.where(dA > 0, dA, 1.0)) * math.sqrt(2 * F)
-        if F == 0.0 or np.max(np.abs(g) / np.where(cnorm > 0, cnorm, 1.0)) <= tol:
-            return _Run(u, F, r, J, it - 1, True, "gradient (cosine) below tol")
-        try:
-            h = np.linalg.solve(A + mu * np.diag(D), -g)
-        except np.linalg.LinAlgError:
-            h = np.full_like(u, np.nan)
-        if not np.all(np.isfinite(h)):
-            mu, nu = mu * nu, nu * 2.0
-            continue
-        if np.linalg.norm(h) <= tol * (np.linalg.norm(u) + tol):
-            return _Run(u, F, r, J, it, True, "step below tol")
-        pred = 0.5 * float(h @ (mu * D * h - g))  # L(0) - L(h) > 0
-        u_new = u + h
-        r_new = np.asarray(res_fn(u_new), dtype=float)
-        with np.errstate(over="ignore"):
-            F_new = 0.5 * float(r_new @ r_new) if np.all(np.isfinite(r_new)) else math.inf
-        rho = (F - F_new) / pred if pred > 0 and math.isfinite(F_new) else -1.0
-        J_new = None
-        if rho > 0:
-            J_new = np.asarray(jac_fn(u_new), dtype=float)
-            if not np.all(np.isfinite(J_new)):
-                rho = -1.0
-        small = abs(F - F_new) <= tol * F and pred <= tol * F and rho <= 2.0
-        if rho > 0:
-            assert J_new is not None  # computed above whenever rho > 0
-            u, r, J, F = u_new, r_new, J_new, F_new
-            A, g = J.T @ J, J.T @ r
-            dA = np.diag(A).copy()
-            D = np.maximum(D, dA)
-            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu = 2.0
-        else:
-            mu, nu = mu * nu, nu * 2.0
-        if small:
-            return _Run(u, F, r, J, it, True, "relative cost change below tol")
-        if mu > MU_MAX:
-            return _Run(u, F, r, J, it, False, "damping limit reached without a better step")
-    return _Run(u, F, r, J, max_iter, False, f"max_iter = {max_iter} reached")
+    last = {"u": u0, "J": J0}
+
+    def fun(u):
+        return np.asarray(res_fn(u), dtype=float)
+
+    def jac(u):
+        if np.array_equal(u, u0):
+            return J0
+        J = np.asarray(jac_fn(u), dtype=float)
+        if not np.all(np.isfinite(J)):
+            raise _NonFiniteJacobian
+        last["u"], last["J"] = np.array(u, dtype=float), J
+        return J
+
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = least_squares(fun, u0, jac=jac, method="trf", x_scale="jac", ftol=tol,
+                                xtol=tol, gtol=tol, max_nfev=int(max_iter) + 1)
+    except _NonFiniteJacobian:
+        u = last["u"]
+        r = fun(u)
+        return _Run(u, 0.5 * float(r @ r), r, last["J"], int(max_iter), False,
+                    "Jacobian not finite at an accepted step; stopped at the last finite one")
+    r = np.asarray(sol.fun, dtype=float)
+    return _Run(np.asarray(sol.x, dtype=float), 0.5 * float(r @ r), r,
+                np.asarray(sol.jac, dtype=float), int(sol.nfev) - 1, bool(sol.status > 0),
+                str(sol.message))
 
 
 def _draw(spec_free: dict[str, ParamSpec], rng: np.random.Generator) -> dict[str, float]:
@@ -319,13 +309,13 @@ def _uncertainty(J, rss, n, k, theta_free, spec_free):
     s2 = rss / (n - k) if n > k else math.inf
     cov_u = s2 * np.linalg.pinv(As, rcond=RCOND, hermitian=True) / np.outer(d, d)
     G = np.array([_dtheta_du(theta_free[nm], spec_free[nm]) for nm in names])
-    cov = cov_u * np.outer(G, G)
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(over="ignore", invalid="ignore"):  # a log parameter run off to ~1e300
+        sd = np.sqrt(np.clip(np.diag(cov_u), 0.0, None)) * np.abs(G)  # sqrt(diag(G cov_u G))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov_u / np.outer(np.sqrt(np.diag(cov_u)), np.sqrt(np.diag(cov_u)))
     corr = np.where(np.isfinite(corr), corr, 0.0)
     np.fill_diagonal(corr, 1.0)
-    stderr = {nm: (math.inf if nm in bad or n <= k else float(s))
+    stderr = {nm: (math.inf if nm in bad or n <= k or not math.isfinite(s) else float(s))
               for nm, s in zip(names, sd, strict=True)}
     rel = {
         nm: (stderr[nm] / abs(theta_free[nm]) if theta_free[nm] != 0 else math.inf)
@@ -353,15 +343,22 @@ def fit_least_squares(
     effective_n: bool = True,
     verbose: bool = False,
 ) -> FitResult:
-    """Fit ``spec``'s free parameters to ``measured[train_idx]`` by multi-start LM.
+    """Fit ``spec``'s free parameters to ``measured[train_idx]`` by multi-start least squares.
 
     predict(theta: dict[str, jax.Array], data) -> (N,) model output over the whole record;
     measured: (N,) [output unit]; train_idx / holdout_idx: 1-D int array, bool mask or list
     of contiguous index arrays (disjoint); fixed: {name: value} held constant [spec units];
     weights: (N,) non-negative per-sample weights (residual scaled by sqrt(w)); key_or_seed:
-    int seed or jax PRNG key for the starts; effective_n: BIC with the AR(1) effective n.
+    int seed or jax PRNG key for the starts; max_iter: trial evaluations per start (scipy's
+    max_nfev - 1); tol: scipy's ftol = xtol = gtol; effective_n: BIC with the AR(1)
+    effective n.
     Raises ValueError for bad input and RuntimeError when every start fails.
     """
+    eps = float(np.finfo(float).eps)
+    if not eps <= tol < 1.0:
+        raise ValueError(f"tol = {tol!r}; allowed: [{eps:.3g}, 1) (scipy's ftol/xtol/gtol)")
+    if int(max_iter) != max_iter or max_iter < 1:
+        raise ValueError(f"max_iter = {max_iter!r}; allowed: an integer >= 1")
     measured = np.asarray(measured, dtype=float)
     if measured.ndim != 1:
         raise ValueError(f"measured has shape {measured.shape}; allowed: 1-D (N,)")
@@ -416,7 +413,7 @@ def fit_least_squares(
     notes: list[str] = []
     for i, th0 in enumerate(starts0):
         u0 = np.array([float(_u_of(th0[nm], spec_free[nm])) for nm in names])
-        run = _levenberg_marquardt(res_fn, jac_fn, u0, max_iter, tol)
+        run = _trust_region(res_fn, jac_fn, u0, max_iter, tol)
         if isinstance(run, str):
             costs.append(None)
             notes.append(f"start {i} failed: {run}")

@@ -38,6 +38,7 @@ from trackjax.identify.data import StrutRecord
 from trackjax.identify.diagnose import Diagnosis, diagnose, explain_remaining, rank_candidates
 from trackjax.identify.fit import FitResult, fit_least_squares, nrmse
 from trackjax.identify.rig import GasDamperRig, HanUnitRig, QuarterCarRig, RigData, rig_data
+from trackjax.progress import tick
 from trackjax.protocols import Rig
 
 __all__ = ["split_three", "close_the_loop", "LoopResult", "make_rig"]
@@ -163,7 +164,10 @@ def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas
     rig: a rig model instance (overrides model/preset/fit_offset); candidates: effect
     names to consider (default: all that apply to the rig and data); decimate: keep
     every k-th sample (after differentiation) to speed up exploratory runs; fixed:
-    {parameter: value} held at a known value in every fit (e.g. a declared gas charge).
+    {parameter: value} held at a known value in every fit (e.g. a declared gas charge);
+    progress: ``progress(message)`` per stage (None: silent), and
+    ``trackjax.progress.tick`` over the candidate fits of each step (a bar with ETA when it
+    is a ``trackjax.progress.Progress``).
     """
     t_start = time.time()
     say = progress or (lambda m: None)
@@ -195,7 +199,9 @@ def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas
             outcome = "every candidate effect is in the model"
             break
         cand_fits, cand_rigs = {}, {}
-        for name in left:
+        label = f"step {len(steps)}: candidate fits"
+        tick(progress, 0, len(left), label)
+        for i_c, name in enumerate(left):
             r = cur_rig.with_effect(name)
             t_c = time.time()
             try:
@@ -206,6 +212,7 @@ def close_the_loop(record: StrutRecord, model: str = "strut", preset: str = "gas
                     f"({time.time() - t_c:.1f} s)")
             except (RuntimeError, ValueError, FloatingPointError) as exc:
                 say(f"  candidate {name}: fit failed ({exc})")
+            tick(progress, i_c + 1, len(left), label)
         ranking = rank_candidates(cur_fit, cand_fits, min_rel_improvement)
         steps[-1]["candidates"] = [c.to_dict() for c in ranking]
         best = next((c for c in ranking if c.qualifies), None)

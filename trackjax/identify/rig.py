@@ -10,7 +10,9 @@ physical values, and ``rig.check_data(data)``. ``data`` is a :class:`RigData` bu
 
 Data (``rig_data``): v, a are Savitzky-Golay derivatives of x (Savitzky & Golay, Anal.
 Chem. 36 (1964) 1627): least-squares polynomials of order p = 3 over an odd window of W
-samples, zero phase; at the ends the first/last window's polynomial (scipy's "interp").
+samples, zero phase; at the ends the first/last window's polynomial (``savgol``:
+``scipy.signal.savgol_filter``, mode "interp"; numpy, as the smoothing is data preparation
+and never differentiated).
 Bandwidth: -3 dB of the smoothing filter roughly f_c = (p + 1) fs/(3.2 W - 4.6) (Schafer,
 IEEE Signal Proc. Mag. 28(4) (2011) 111; within ~20 %), computed by ``savgol_cutoff``;
 default W: the smallest with f_c <= f_cut = 50 Hz (300 Hz: W = 7, 48 Hz; 1 kHz: W = 23,
@@ -56,11 +58,11 @@ Synthetic data: ``simulate_rig_record``; excitations: effects.py (re-exported he
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.signal import freqz, savgol_coeffs, savgol_filter
 
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive
@@ -115,35 +117,23 @@ class RigData:
                    temperature_K is not None, 0)
 
 
-def _savgol_rows(window, polyorder, deriv, at):
-    """Rows r with y^(deriv)(j0) = r . y[window] (unit step), j0 in ``at`` (offsets)."""
-    m = window // 2
-    j = np.arange(-m, m + 1, dtype=float)
-    pinv = np.linalg.pinv(np.vander(j, polyorder + 1, increasing=True))
-    k = np.arange(polyorder + 1)
-    fac = np.array([math.factorial(i) / math.factorial(i - deriv) if i >= deriv else 0.0
-                    for i in k])
-    basis = fac * np.asarray(at, float)[:, None] ** np.clip(k - deriv, 0, None)
-    return basis @ pinv
-
-
 def savgol(y, window: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:
-    """Savitzky-Golay derivative of order ``deriv`` of uniformly sampled y (numpy)."""
-    y = np.asarray(y, float)
-    n, m, out = y.shape[0], window // 2, np.empty(y.shape[0])
-    centre = _savgol_rows(window, polyorder, deriv, [0.0])[0]
-    out[m:n - m] = np.correlate(y, centre, mode="valid")
-    out[:m] = _savgol_rows(window, polyorder, deriv, np.arange(-m, 0)) @ y[:window]
-    out[n - m:] = _savgol_rows(window, polyorder, deriv, np.arange(1, m + 1)) @ y[-window:]
-    return out / dt**deriv
+    """Savitzky-Golay derivative of order ``deriv`` of uniformly sampled y (numpy):
+    ``scipy.signal.savgol_filter(y, window, polyorder, deriv, delta=dt, mode="interp")``
+    (zero phase; the ends from the first/last window's polynomial). Not differentiable
+    (numpy in, numpy out): it prepares data, it is never inside a fitted model."""
+    return savgol_filter(np.asarray(y, float), int(window), int(polyorder), deriv=int(deriv),
+                         delta=float(dt), mode="interp")
 
 
 def savgol_cutoff(window: int, polyorder: int, fs: float) -> float:
-    """-3 dB frequency [Hz] of the Savitzky-Golay smoothing filter (computed)."""
-    c = _savgol_rows(window, polyorder, 0, [0.0])[0]
-    f = np.linspace(0.0, 0.5, 4001)
-    mag = np.abs(np.exp(-2j * np.pi * np.outer(f, np.arange(window) - window // 2)) @ c)
-    below = np.flatnonzero(mag < 1.0 / np.sqrt(2.0))
+    """-3 dB frequency [Hz] of the Savitzky-Golay smoothing filter: first frequency of a
+    4001-point grid on [0, fs/2] where |H(f)| of ``scipy.signal.savgol_coeffs`` (deriv 0)
+    falls below 1/sqrt(2) (computed; fs/2 if it never does)."""
+    c = savgol_coeffs(int(window), int(polyorder))
+    f = np.linspace(0.0, 0.5, 4001)  # [cycles/sample]
+    h = freqz(c, worN=2.0 * np.pi * f)[1]
+    below = np.flatnonzero(np.abs(h) < 1.0 / np.sqrt(2.0))
     return float(f[below[0]] * fs) if below.size else 0.5 * fs
 
 
