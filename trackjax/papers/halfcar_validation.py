@@ -19,7 +19,7 @@ x Delta theta)); velocities 0. Before the release the model output is that state
 
 Runs per file: (1) nominal, damping c = 100 N s/m per side (the README's nominal value);
 (2) fitted: c (log, one value for both sides) and the release time t_r, weighted least
-squares (trackjax.identify.fit.fit_least_squares, Levenberg-Marquardt, exact jax Jacobian)
+squares (trackjax.identify.fit.fit_least_squares, scipy.optimize.least_squares, exact JAX Jacobian)
 on the two SPRUNG channels (weights 1/variance, so each counts equally); the unsprung
 channels are predictions, not fitted (drop.py found their reading to be ~0.4-0.9 of the
 wheel motion, a gain we do not fit here). Damper settings: file-name label
@@ -211,7 +211,7 @@ def validate_case(case: Case, progress=None, n_starts=2) -> dict:
 def run(data_dir=None, files=None, progress=print, n_starts=2):
     """Validate every drop file (or ``files``); None when the data folder is absent.
 
-    n_starts: Levenberg-Marquardt starts per fit (the spec values, then random draws)."""
+    n_starts: least-squares starts per fit (the spec values, then random draws)."""
     folder = Path(data_dir) if data_dir else default_data_dir()
     if not folder.is_dir():
         return None
