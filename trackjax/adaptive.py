@@ -93,7 +93,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from trackjax._validate import check_choice, check_positive
-from trackjax.simulate import InputStream, n_steps_of
+from trackjax.simulate import InputStream, cast_floats, n_steps_of
 
 __all__ = ["AdaptiveSolution", "ADAPTIVE_METHODS", "INTERPOLATIONS", "simulate_adaptive",
            "interpolate_inputs", "count_rhs_evaluations"]
@@ -204,17 +204,6 @@ def interpolate_inputs(inputs, dt: float, *, t0: float = 0.0, interpolation: str
     return u
 
 
-def _cast(tree, dtype):
-    if dtype is None:
-        return tree
-
-    def f(x):
-        x = jnp.asarray(x)
-        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
-
-    return jax.tree_util.tree_map(f, tree)
-
-
 def _check_int(name, value, lo):
     if isinstance(value, bool) or int(value) != value or value < lo:
         raise ValueError(f"{name} = {value!r}; allowed: integer >= {lo}")
@@ -307,12 +296,12 @@ def simulate_adaptive(
     if n % save_every:
         raise ValueError(f"save_every = {save_every} must divide the number of steps N = {n}")
 
-    params = _cast(params, dtype)
-    inputs = _cast(inputs, dtype)
+    params = cast_floats(params, dtype)
+    inputs = cast_floats(inputs, dtype)
     tmap = jax.tree_util.tree_map
     if y0 is None:
         y0 = model.initial_state(params, inputs)
-    y0 = _cast(y0, dtype)
+    y0 = cast_floats(y0, dtype)
     run_params = model.prepare(params)
     u_of_t = interpolate_inputs(inputs, dt, t0=t0, interpolation=interpolation)
 

@@ -44,7 +44,8 @@ from jax import lax
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_positive
 
-__all__ = ["InputStream", "Solution", "simulate", "half_step_times", "n_steps_of"]
+__all__ = ["InputStream", "Solution", "simulate", "half_step_times", "n_steps_of",
+           "cast_floats"]
 
 _METHODS = ("rk4", "heun", "euler")
 
@@ -124,7 +125,8 @@ def n_steps_of(inputs) -> int:
     return (length - 1) // 2
 
 
-def _cast(tree, dtype):
+def cast_floats(tree, dtype):
+    """``tree`` with every floating leaf cast to ``dtype`` (None: unchanged)."""
     if dtype is None:
         return tree
 
@@ -225,8 +227,8 @@ def simulate(
     if int(running_from) != running_from or not 0 <= running_from <= n:
         raise ValueError(f"running_from = {running_from!r}; allowed: integer in [0, N = {n}]")
     running = tuple(running)
-    params = _cast(params, dtype)
-    inputs = _cast(inputs, dtype)
+    params = cast_floats(params, dtype)
+    inputs = cast_floats(inputs, dtype)
     stream = inputs if isinstance(inputs, InputStream) else None
     tmap = jax.tree_util.tree_map
     u0 = stream.emit(stream.state) if stream is not None else tmap(lambda a: a[0], inputs)
@@ -234,7 +236,7 @@ def simulate(
     grid = tmap(lambda a: jnp.asarray(a)[None], u0) if stream is not None else inputs
     if y0 is None:
         y0 = model.initial_state(params, grid)
-    y0 = _cast(y0, dtype)
+    y0 = cast_floats(y0, dtype)
     if check_dt:
         from trackjax.stepsize import check_step
 
