@@ -3,7 +3,8 @@
     python scripts/make_explore_notebook.py
 
 Sliders (ipywidgets) over the seed-003 Model 2 strut's charge pressure p0 and orifice
-areas A12, A13; each change re-runs one compiled program (``jax.jit`` of
+areas A12, A13 (and, in a second section, the seed-001 tracked vehicle's charge pressure,
+damping-tube diameter and tensioner pressure at 8 seeds x 4 s); each change re-runs one compiled program (``jax.jit`` of
 ``jax.value_and_grad``, compiled once per objective) of the quarter-car Monte Carlo at 64
 road seeds x 10 s (ISO 8608 class C, 40 km/h, the same roads for every design: common
 random numbers) and redraws the metrics with their 95 % confidence intervals
@@ -145,18 +146,107 @@ CELLS = [
     "    w.observe(redraw, names='value')\n"
     "display(widgets.VBox([objective_w] + [widgets.HBox([sliders[k], labels[k]]) "
     "for k in SLIDERS] + [panel]))",
+    "md:## The tracked vehicle: charge pressure, damping-tube diameter, tensioner pressure\n\n"
+    "The seed-001 in-plane vehicle (han2017_vehicle: 6 road wheels with HPS units, track "
+    "tension) on 8 ISO 8608 class D roads at 30 km/h, 4 s each (1 s settle), one compiled "
+    "`value_and_grad` of the mean driver-seat Wk RMS (or the one-third force ratio F_ratio, "
+    "seed 001's safety criterion) with respect to ln p0, ln d (tube) and ln p_T (tensioner). "
+    "Smaller than the quarter car's 64 x 10 s: the tracked vehicle's gradient program "
+    "compiles in about a minute here and one update takes a few seconds (printed below).",
+    "from optimize.objectives import SimConfig, inplane_run\n"
+    "TR_SEEDS, TR_DURATION, TR_SETTLE, TR_DX = 8, 4.0, 1.0, 0.03\n"
+    "TR_CLASS, TR_SPEED = 'D', 30 / 3.6\n"
+    "TR_SIM = SimConfig(n_seeds=TR_SEEDS, duration=TR_DURATION, settle=TR_SETTLE, dt=1e-3, dx=TR_DX)\n"
+    "TR_BASE = tj.inplane_preset('han2017_vehicle')\n"
+    "TR_SLIDERS = {'p0': ('suspension.unit.p0', 'MPa', 1e6, 3.0, 10.0),\n"
+    "              'd': ('suspension.unit.tube_diameter', 'mm', 1e-3, 3.0, 12.0),\n"
+    "              'pt': ('track.tension_pressure', 'MPa', 1e6, 3.0, 10.0)}\n"
+    "TR_DEFAULTS = {k: float(tj.get_path(TR_BASE, s[0])) / s[2] for k, s in TR_SLIDERS.items()}\n"
+    "TR_OBJECTIVES = ('driver_wk_rms', 'F_ratio')\n"
+    "TR_SHOWN = {'driver_wk_rms': 'm/s^2', 'F_ratio': '-', 'D_ratio': '-', 'S_ratio': '-'}\n"
+    "# the roads: seed 001's spectral synthesis (eq. 8), every wheel delayed by its station\n"
+    "x = np.asarray(TR_BASE.stations, dtype=float)\n"
+    "length = TR_SPEED * TR_DURATION + float(x[0] - x[-1]) + 5 * TR_DX\n"
+    "tr_keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(0), i))(jnp.arange(TR_SEEDS))\n"
+    "profiles = jax.vmap(lambda k: tj.profile_spectral(k, TR_CLASS, length, TR_DX))(tr_keys)\n"
+    "tr_roads = jax.jit(jax.vmap(lambda z: tj.inplane_inputs(\n"
+    "    TR_BASE, z, TR_DX, TR_SPEED, TR_SIM.dt, TR_SIM.n_steps)))(profiles)\n\n"
+    "def tr_design(log_x):\n"
+    "    return tj.replace(TR_BASE, {TR_SLIDERS[k][0]: jnp.exp(v) * TR_SLIDERS[k][2] "
+    "for k, v in log_x.items()})\n\n"
+    "def tr_objective(log_x, roads, name):\n"
+    "    m = jax.vmap(lambda u: inplane_run(tr_design(log_x), u, TR_SIM))(roads)\n"
+    "    return jnp.mean(m[name]), {k: m[k] for k in TR_SHOWN}\n\n"
+    "tr_value_and_grad = jax.jit(jax.value_and_grad(tr_objective, has_aux=True), static_argnums=2)\n\n"
+    "def tr_update(name='driver_wk_rms', **values):\n"
+    "    log_x = {k: jnp.log(float(values.get(k, TR_DEFAULTS[k]))) for k in TR_SLIDERS}\n"
+    "    t0 = time.perf_counter()\n"
+    "    (j, m), g = tr_value_and_grad(log_x, tr_roads, name)\n"
+    "    state = {'name': name, 'values': {k: float(jnp.exp(v)) for k, v in log_x.items()},\n"
+    "             'J': float(j), 'grad': {k: float(v) for k, v in g.items()},\n"
+    "             'metrics': {k: np.asarray(v) for k, v in m.items()}}\n"
+    "    state['seconds'] = time.perf_counter() - t0\n"
+    "    return state\n\n"
+    "def tr_draw(state, baseline):\n"
+    "    fig, axs = plt.subplots(1, len(TR_SHOWN), figsize=(12, 3))\n"
+    "    for ax, k in zip(axs, TR_SHOWN):\n"
+    "        for x, st in enumerate((baseline, state)):\n"
+    "            s = tj.summarize(st['metrics'][k])\n"
+    "            ax.errorbar([x], [s['mean']], yerr=[[s['mean'] - s['ci95'][0]], "
+    "[s['ci95'][1] - s['mean']]],\n"
+    "                        fmt='o', capsize=4, color=f'C{x}')\n"
+    "        ax.set_xticks([0, 1], ['baseline', 'current']); ax.set_xlim(-0.5, 1.5)\n"
+    "        ax.set_title(f'{k} [{TR_SHOWN[k]}]', fontsize=9)\n"
+    "    fig.suptitle(', '.join(f'{k} = {v:.4g} {TR_SLIDERS[k][1]}' "
+    "for k, v in state['values'].items())\n"
+    "                 + f\"; mean {state['name']} = {state['J']:.4g} ({TR_SEEDS} seeds)\", "
+    "fontsize=10)\n"
+    "    fig.tight_layout()\n"
+    "    return fig\n\n"
+    "t0 = time.perf_counter()\n"
+    "tr_baseline = tr_update()\n"
+    "print(f'tracked, first call (trace + compile + run): {time.perf_counter() - t0:.1f} s')\n"
+    "TR_UPDATE_S = float(np.median([tr_update(p0=TR_DEFAULTS['p0'] * f)['seconds'] "
+    "for f in (0.9, 1.1, 1.0)]))\n"
+    "print(f'tracked, one update (value_and_grad over {TR_SEEDS} seeds x {TR_DURATION:g} s, '\n"
+    "      f'compiled): median {TR_UPDATE_S:.2f} s of 3')\n"
+    "for k, g in tr_baseline['grad'].items():\n"
+    "    print(direction(k, g))\n"
+    "tr_draw(tr_baseline, tr_baseline)\nplt.show()",
+    "tr_objective_w = widgets.Dropdown(options=TR_OBJECTIVES, value='driver_wk_rms', "
+    "description='objective')\n"
+    "tr_sliders = {k: widgets.FloatSlider(value=TR_DEFAULTS[k], min=s[3], max=s[4], "
+    "step=0.05 if s[1] == 'MPa' else 0.1,\n"
+    "                                    description=f'{k} [{s[1]}]', continuous_update=False)\n"
+    "              for k, s in TR_SLIDERS.items()}\n"
+    "tr_labels = {k: widgets.Label(direction(k, tr_baseline['grad'][k])) for k in TR_SLIDERS}\n"
+    "tr_panel = widgets.Output()\n\n"
+    "def tr_redraw(change=None):\n"
+    "    st = tr_update(tr_objective_w.value, **{k: s.value for k, s in tr_sliders.items()})\n"
+    "    for k, lab in tr_labels.items():\n"
+    "        lab.value = direction(k, st['grad'][k])\n"
+    "    with tr_panel:\n"
+    "        clear_output(wait=True)\n"
+    "        tr_draw(st, tr_baseline)\n"
+    "        plt.show()\n"
+    "        print(f\"update: {st['seconds']:.2f} s\")\n\n"
+    "for w in (tr_objective_w, *tr_sliders.values()):\n"
+    "    w.observe(tr_redraw, names='value')\n"
+    "display(widgets.VBox([tr_objective_w] + [widgets.HBox([tr_sliders[k], tr_labels[k]]) "
+    "for k in TR_SLIDERS] + [tr_panel]))",
     "md:## Numbers checked by tests/test_notebooks.py against the public API\n\n"
     "Mean DLC of the default design and its 95 % CI (tj.quarter_car_monte_carlo + "
     "tj.summarize on the same 64 roads), its gradient (checked against central differences), "
-    "and the measured update time.",
+    "and the measured update times (the tracked vehicle's numbers are not recomputed by the "
+    "tests: its gradient program alone compiles for about a minute).",
     numbers_cell("{'seeds': SEEDS, 'duration': DURATION, 'settle': SETTLE, "
                  "'J_dlc': baseline['J'], 'dlc_ci95': list(tj.summarize("
                  "baseline['metrics']['dlc'])['ci95']), 'grad_dlc': baseline['grad'], "
-                 "'update_s': UPDATE_S}"),
+                 "'update_s': UPDATE_S, 'tracked_update_s': TR_UPDATE_S}"),
 ]
 
 NOTEBOOKS = {"explore.ipynb": CELLS}
-FIGURES = {"explore.ipynb": 1}
+FIGURES = {"explore.ipynb": 2}
 
 
 def main():
