@@ -24,7 +24,8 @@ def modules() -> list[str]:
     names = []
     for pkg in (trackjax, optimize):
         names.append(pkg.__name__)
-        names += [m.name for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".")]
+        names += [m.name for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".")
+                  if not m.name.endswith(".__main__")]  # importing one runs the command
     return names
 
 
