@@ -189,7 +189,7 @@ def main(argv=None):
         if script.is_file():
             import runpy
 
-            sys.argv = [str(script), "--data", str(data), "--out", str(out)]
+            sys.argv = [str(script), "--data", str(data / "half_car_rig"), "--out", str(out)]
             runpy.run_path(str(script), run_name="__main__")
     hc = out / "half_car_rig.md"
     if not a.skip_half_car and hc.is_file():

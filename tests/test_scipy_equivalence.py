@@ -337,3 +337,24 @@ def test_dyno_record_old_and_new(shared_data):
     new = fit_least_squares(rig.predict, data, meas, spec, idx, n_starts=1, max_iter=200)
     assert new.cost <= run.cost * (1 + 1e-6)
     assert_same_minimum(new, th_old, run.cost, cost_rtol=1e-6, sd_frac=1e-2)
+
+
+def test_degenerate_valve_does_not_stall_the_candidate_fit(shared_data):
+    """The long 50 psi record drives the compression valve to its degenerate limit
+    (vb_comp -> 0, c_comp -> 0: the law no longer depends on them). A trust region scaled
+    by the Jacobian's column norms then took steps of 1e27 along that flat direction, every
+    one rejected, and the sensor_delay candidate never left the base point; with the round
+    trust region in u (and non-finite Jacobians rejected as steps) it finds the former LM's
+    minimum (validation NRMSE 0.1086 -> 0.0746 on the full record)."""
+    path = shared_data / "damper_dyno" / "t1_3_3_18_18_s5_n100_50psi.csv"
+    if not path.is_file():
+        pytest.skip(f"{path.name} not present")
+    from trackjax.identify.loop import close_the_loop
+
+    rec = load_damper_dyno(path)
+    rig = GasDamperRig(fit_offset=False, valve="digressive", p0=rec.meta["gas_charge_abs_Pa"])
+    res = close_the_loop(rec, rig=rig, n_starts=2, max_effects=1, candidates=["sensor_delay"],
+                         decimate=4, smooth_window=default_window(1.0 / rec.dt, 3, 10.0))
+    rep = res.report
+    assert rep["effects_added"] == ["sensor_delay"]
+    assert rep["nrmse_validation_after"] < 0.8 * rep["nrmse_validation_before"]

@@ -10,22 +10,27 @@ where ``theta(u)`` is the per-parameter map of params.py (log: exp(u); logit:
 lo + (hi-lo)/(1+exp(-u)); none: u), so every trial point respects the bounds. Only the
 training indices enter F: hold-out samples are never read by the fit (they may be NaN).
 
-Algorithm. ``scipy.optimize.least_squares(method="trf", x_scale="jac")`` on u (no bounds:
+Algorithm. ``scipy.optimize.least_squares(method="trf", x_scale=1.0)`` on u (no bounds:
 the transforms keep theta inside them): without bounds "trf" is the trust-region
 Gauss-Newton method of Moré (1978), "The Levenberg-Marquardt algorithm: implementation
-and theory" (each step solves min ||J h + r|| subject to ||D h|| <= Delta exactly, by SVD,
-the Levenberg-Marquardt step of the corresponding damping), with Moré's scaling D (running
-maximum of the column norms of J, ``x_scale="jac"``). A trial whose residual is not finite
-shrinks the trust region (scipy: Delta *= 1/4) like any other bad step; a Jacobian that is
-not finite at an accepted point ends that start (not converged) at the last point where it
-was finite. Stops (scipy's tests, all with ``tol``): relative cost reduction <= tol with a
-good model fit (ftol), ||dx|| <= tol (tol + ||x||) (xtol), ||J^T r||_inf <= tol (gtol), or
+and theory" (each step solves min ||J h + r|| subject to ||h|| <= Delta exactly, by SVD,
+the Levenberg-Marquardt step of the corresponding damping). The trust region is round in
+u (``x_scale=1.0``), not scaled by the column norms of J (``x_scale="jac"``): u is
+already the log / logit of the parameter, and Jacobian scaling lets a nearly flat,
+degenerate direction (a valve knee velocity -> 0, where the law no longer depends on it)
+take steps of 1e27 in u, all of them rejected, which stalled every candidate fit of a
+long dyno record. A trial point whose residual or Jacobian is not finite is a rejected
+step (the residual is reported as non-finite, so scipy shrinks the trust region, Delta
+*= 1/4, and goes on from the last accepted point), as the damped LM it replaces did.
+Stops (scipy's tests, all with ``tol``): relative cost reduction <= tol with a good
+model fit (ftol), ||dx|| <= tol (tol + ||x||) (xtol), ||J^T r||_inf <= tol (gtol), or
 ``max_iter`` trial evaluations after the start (not converged). The Jacobian passed as
-``jac`` is exact, from jax: ``jacfwd`` when k <= n_train (k tangent passes, the usual case
-of few parameters and a long record), else ``jacrev``; residual and Jacobian are jitted
-once per call and reused by every start. Only they are written in jax (they must be
-differentiable); the optimiser is scipy's. tests/test_scipy_equivalence.py compares it with
-a hand-written Nielsen-damped LM (Nielsen 1999, IMM-REP-1999-05) on the same problems.
+``jac`` is exact, from jax: ``jacfwd`` when k <= n_train (k tangent passes, the usual
+case of few parameters and a long record), else ``jacrev``; residual and Jacobian are
+jitted once per call and reused by every start. Only they are written in jax (they must
+be differentiable); the optimiser is scipy's. tests/test_scipy_equivalence.py compares
+it with a hand-written Nielsen-damped LM (Nielsen 1999, IMM-REP-1999-05) on the same
+problems.
 
 Multi-start. Start 0 is the spec values; starts 1.. are drawn from
 ``numpy.random.default_rng(seed)``: log-uniform in [lower, upper] for "log" (default
@@ -226,12 +231,14 @@ class _Run:
     message: str
 
 
-class _NonFiniteJacobian(Exception):
-    pass
-
-
 def _trust_region(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
-    """scipy least_squares ("trf", Moré scaling) from u0; a _Run, or why the start failed."""
+    """scipy least_squares ("trf", Moré scaling) from u0; a _Run, or why the start failed.
+
+    A trial point whose residual or Jacobian is not finite is a rejected step (the trust
+    region shrinks and the fit goes on from the last accepted point), as in a damped
+    Gauss-Newton method that tests the Jacobian before accepting a step: ``fun`` computes
+    the Jacobian with the residual and reports a non-finite Jacobian as a non-finite
+    residual, and ``jac`` returns the Jacobian ``fun`` computed at that point."""
     u0 = np.asarray(u0, dtype=float)
     r0 = np.asarray(res_fn(u0), dtype=float)
     if not np.all(np.isfinite(r0)):
@@ -239,29 +246,31 @@ def _trust_region(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
     J0 = np.asarray(jac_fn(u0), dtype=float)
     if not np.all(np.isfinite(J0)):
         return "Jacobian not finite at the start point"
-    last = {"u": u0, "J": J0}
+    cache = {u0.tobytes(): J0}
 
     def fun(u):
-        return np.asarray(res_fn(u), dtype=float)
+        u = np.asarray(u, dtype=float)
+        r = np.asarray(res_fn(u), dtype=float)
+        if not np.all(np.isfinite(r)):
+            return r
+        key = u.tobytes()
+        if key not in cache:
+            J = np.asarray(jac_fn(u), dtype=float)
+            if not np.all(np.isfinite(J)):
+                return np.full_like(r, np.inf)
+            if len(cache) > 8:
+                cache.clear()
+            cache[key] = J
+        return r
 
     def jac(u):
-        if np.array_equal(u, u0):
-            return J0
-        J = np.asarray(jac_fn(u), dtype=float)
-        if not np.all(np.isfinite(J)):
-            raise _NonFiniteJacobian
-        last["u"], last["J"] = np.array(u, dtype=float), J
-        return J
+        u = np.asarray(u, dtype=float)
+        J = cache.get(u.tobytes())
+        return np.asarray(jac_fn(u), dtype=float) if J is None else J
 
-    try:
-        with np.errstate(over="ignore", invalid="ignore"):
-            sol = least_squares(fun, u0, jac=jac, method="trf", x_scale="jac", ftol=tol,
-                                xtol=tol, gtol=tol, max_nfev=int(max_iter) + 1)
-    except _NonFiniteJacobian:
-        u = last["u"]
-        r = fun(u)
-        return _Run(u, 0.5 * float(r @ r), r, last["J"], int(max_iter), False,
-                    "Jacobian not finite at an accepted step; stopped at the last finite one")
+    with np.errstate(over="ignore", invalid="ignore"):
+        sol = least_squares(fun, u0, jac=jac, method="trf", x_scale=1.0, ftol=tol,
+                            xtol=tol, gtol=tol, max_nfev=int(max_iter) + 1)
     r = np.asarray(sol.fun, dtype=float)
     return _Run(np.asarray(sol.x, dtype=float), 0.5 * float(r @ r), r,
                 np.asarray(sol.jac, dtype=float), int(sol.nfev) - 1, bool(sol.status > 0),
