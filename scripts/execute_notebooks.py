@@ -77,8 +77,22 @@ def execute(name: str, cells: list[str]) -> float:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+    portable_outputs(nb)
     nbformat.write(nb, NB / name)
     return time.time() - t0
+
+
+def portable_outputs(nb) -> None:
+    """Repository paths in the printed outputs (warnings name their source file) written
+    relative, as in every committed file (trackjax._paths.portable)."""
+    from trackjax._paths import portable
+
+    for c in nb.cells:
+        for o in c.get("outputs", []) if c.cell_type == "code" else []:
+            if "text" in o:
+                o["text"] = portable(o["text"])
+            if "text/plain" in o.get("data", {}):
+                o["data"]["text/plain"] = portable(o["data"]["text/plain"])
 
 
 def main(argv=None) -> int:

@@ -83,7 +83,6 @@ def write_text(path, text: str, *, relative_paths: bool = True) -> Path:
 _PACKAGES = ("trackjax", "jax", "jaxlib", "numpy", "scipy", "optax", "matplotlib")
 
 
-@functools.cache
 def _git_state() -> tuple[str | None, bool | None]:
     """(commit, dirty) of the git checkout holding this package; (None, None) outside one."""
     from trackjax._paths import REPO
