@@ -10,27 +10,29 @@ where ``theta(u)`` is the per-parameter map of params.py (log: exp(u); logit:
 lo + (hi-lo)/(1+exp(-u)); none: u), so every trial point respects the bounds. Only the
 training indices enter F: hold-out samples are never read by the fit (they may be NaN).
 
-Algorithm. ``scipy.optimize.least_squares(method="trf", x_scale=1.0)`` on u (no bounds:
-the transforms keep theta inside them): without bounds "trf" is the trust-region
+Algorithm. ``scipy.optimize.least_squares(method="trf")`` on u (no bounds: the
+transforms keep theta inside them): without bounds "trf" is the trust-region
 Gauss-Newton method of Moré (1978), "The Levenberg-Marquardt algorithm: implementation
-and theory" (each step solves min ||J h + r|| subject to ||h|| <= Delta exactly, by SVD,
-the Levenberg-Marquardt step of the corresponding damping). The trust region is round in
-u (``x_scale=1.0``), not scaled by the column norms of J (``x_scale="jac"``): u is
-already the log / logit of the parameter, and Jacobian scaling lets a nearly flat,
-degenerate direction (a valve knee velocity -> 0, where the law no longer depends on it)
-take steps of 1e27 in u, all of them rejected, which stalled every candidate fit of a
-long dyno record. A trial point whose residual or Jacobian is not finite is a rejected
-step (the residual is reported as non-finite, so scipy shrinks the trust region, Delta
-*= 1/4, and goes on from the last accepted point), as the damped LM it replaces did.
-Stops (scipy's tests, all with ``tol``): relative cost reduction <= tol with a good
-model fit (ftol), ||dx|| <= tol (tol + ||x||) (xtol), ||J^T r||_inf <= tol (gtol), or
-``max_iter`` trial evaluations after the start (not converged). The Jacobian passed as
-``jac`` is exact, from jax: ``jacfwd`` when k <= n_train (k tangent passes, the usual
-case of few parameters and a long record), else ``jacrev``; residual and Jacobian are
-jitted once per call and reused by every start. Only they are written in jax (they must
-be differentiable); the optimiser is scipy's. tests/test_scipy_equivalence.py compares
-it with a hand-written Nielsen-damped LM (Nielsen 1999, IMM-REP-1999-05) on the same
-problems.
+and theory" (each step solves min ||J h + r|| subject to ||D h|| <= Delta exactly, by
+SVD, the Levenberg-Marquardt step of the corresponding damping). The scaling D is the
+column norms of J at the start, floored at SCALE_FLOOR = 1e-3 of the largest
+(``x_scale`` = 1/D): scipy's own ``x_scale="jac"`` lets a nearly flat, degenerate
+direction (a valve knee velocity -> 0, where the law no longer depends on it) take steps
+of 1e27 in u, all of them rejected, which stalled every candidate fit of a long dyno
+record, and a round trust region (``x_scale=1``) lost a quarter-car bump-stop fit whose
+parameters differ in scale by orders of magnitude; both cases are tests
+(tests/test_scipy_equivalence.py, tests/test_undeclared_effects.py). A trial point whose
+residual or Jacobian is not finite is a rejected step (the residual is reported as
+non-finite, so scipy shrinks the trust region, Delta *= 1/4, and goes on from the last
+accepted point), as the damped LM it replaces did. Stops (scipy's tests, all with
+``tol``): relative cost reduction <= tol with a good model fit (ftol), ||dx|| <= tol
+(tol + ||x||) (xtol), ||J^T r||_inf <= tol (gtol), or ``max_iter`` trial evaluations
+after the start (not converged). The Jacobian passed as ``jac`` is exact, from jax:
+``jacfwd`` when k <= n_train (k tangent passes, the usual case of few parameters and a
+long record), else ``jacrev``; residual and Jacobian are jitted once per call and reused
+by every start. Only they are written in jax (they must be differentiable); the
+optimiser is scipy's. tests/test_scipy_equivalence.py compares it with a hand-written
+Nielsen-damped LM (Nielsen 1999, IMM-REP-1999-05) on the same problems.
 
 Multi-start. Start 0 is the spec values; starts 1.. are drawn from
 ``numpy.random.default_rng(seed)``: log-uniform in [lower, upper] for "log" (default
@@ -231,8 +233,24 @@ class _Run:
     message: str
 
 
+SCALE_FLOOR = 1e-3
+"""Column norms of the start Jacobian below SCALE_FLOOR x the largest are raised to it
+before they scale the trust region (see the module doc, "Algorithm")."""
+
+
+def _scale(J0: np.ndarray) -> np.ndarray:
+    """x_scale of the trust region: 1 / column norm of J at the start, the norms floored
+    at SCALE_FLOOR x the largest (a degenerate, nearly flat direction gets no huge steps)."""
+    norms = np.linalg.norm(J0, axis=0)
+    top = float(np.max(norms)) if norms.size else 0.0
+    if top <= 0.0:
+        return np.ones_like(norms)
+    return 1.0 / np.maximum(norms, SCALE_FLOOR * top)
+
+
 def _trust_region(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
-    """scipy least_squares ("trf", Moré scaling) from u0; a _Run, or why the start failed.
+    """scipy least_squares ("trf", floored Jacobian scaling) from u0; a _Run, or why the
+    start failed.
 
     A trial point whose residual or Jacobian is not finite is a rejected step (the trust
     region shrinks and the fit goes on from the last accepted point), as in a damped
@@ -269,7 +287,7 @@ def _trust_region(res_fn, jac_fn, u0, max_iter, tol) -> _Run | str:
         return np.asarray(jac_fn(u), dtype=float) if J is None else J
 
     with np.errstate(over="ignore", invalid="ignore"):
-        sol = least_squares(fun, u0, jac=jac, method="trf", x_scale=1.0, ftol=tol,
+        sol = least_squares(fun, u0, jac=jac, method="trf", x_scale=_scale(J0), ftol=tol,
                             xtol=tol, gtol=tol, max_nfev=int(max_iter) + 1)
     r = np.asarray(sol.fun, dtype=float)
     return _Run(np.asarray(sol.x, dtype=float), 0.5 * float(r @ r), r,
