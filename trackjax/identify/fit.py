@@ -15,13 +15,14 @@ transforms keep theta inside them): without bounds "trf" is the trust-region
 Gauss-Newton method of Moré (1978), "The Levenberg-Marquardt algorithm: implementation
 and theory" (each step solves min ||J h + r|| subject to ||D h|| <= Delta exactly, by
 SVD, the Levenberg-Marquardt step of the corresponding damping). The scaling D is the
-column norms of J at the start, floored at SCALE_FLOOR = 1e-3 of the largest
+column norms of J at the start, floored at SCALE_FLOOR = 1e-6 of the largest
 (``x_scale`` = 1/D): scipy's own ``x_scale="jac"`` lets a nearly flat, degenerate
 direction (a valve knee velocity -> 0, where the law no longer depends on it) take steps
 of 1e27 in u, all of them rejected, which stalled every candidate fit of a long dyno
 record, and a round trust region (``x_scale=1``) lost a quarter-car bump-stop fit whose
 parameters differ in scale by orders of magnitude; both cases are tests
-(tests/test_scipy_equivalence.py, tests/test_undeclared_effects.py). A trial point whose
+(tests/test_scipy_equivalence.py, tests/test_undeclared_effects.py); a floor of 1e-3
+instead slowed the fluid-inertia refit past its evaluation budget. A trial point whose
 residual or Jacobian is not finite is a rejected step (the residual is reported as
 non-finite, so scipy shrinks the trust region, Delta *= 1/4, and goes on from the last
 accepted point), as the damped LM it replaces did. Stops (scipy's tests, all with
@@ -233,7 +234,7 @@ class _Run:
     message: str
 
 
-SCALE_FLOOR = 1e-3
+SCALE_FLOOR = 1e-6
 """Column norms of the start Jacobian below SCALE_FLOOR x the largest are raised to it
 before they scale the trust region (see the module doc, "Algorithm")."""
 
