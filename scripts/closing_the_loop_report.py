@@ -190,7 +190,11 @@ def main(argv=None):
             import runpy
 
             sys.argv = [str(script), "--data", str(data / "half_car_rig"), "--out", str(out)]
-            runpy.run_path(str(script), run_name="__main__")
+            try:
+                runpy.run_path(str(script), run_name="__main__")
+            except SystemExit as exc:  # its main() ends in sys.exit
+                if exc.code not in (0, None):
+                    raise
     hc = out / "half_car_rig.md"
     if not a.skip_half_car and hc.is_file():
         half_md = hc.read_text().split("\n", 1)[1]  # drop its title
