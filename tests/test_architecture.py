@@ -155,7 +155,8 @@ def test_graph_sees_function_level_imports():
     """The checker itself: a function-level import is an edge, a cycle is found."""
     graph = trackjax_graph()
     assert "trackjax.papers.seed001" in graph["trackjax.papers.seed001_claims"]
-    assert any(t.startswith("trackjax.papers.") for t in graph["trackjax.cli.commands"])  # in functions
+    # the command imports the reproductions inside its functions
+    assert any(t.startswith("trackjax.papers.") for t in graph["trackjax.cli.commands"])
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
     assert find_cycles({"a": {"b"}, "b": set()}) == []
 
