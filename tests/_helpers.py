@@ -6,6 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trackjax.identify.params import ParamSpec
+from trackjax.progress import Progress
+
 
 class SineRoad(NamedTuple):
     q: jax.Array
@@ -29,3 +32,33 @@ def sine_road_fn(amps=(0.01, 0.004), freqs=(1.3, 7.1), phase=0.3):
         return q, qd
 
     return f
+
+
+class Recorder(Progress):
+    """A quiet Progress that records stage messages and ticks (done, total, label)."""
+
+    def __init__(self):
+        super().__init__(quiet=True)
+        self.messages, self.ticks = [], []
+
+    def __call__(self, message):
+        self.messages.append(message)
+
+    def update(self, done, total, label=""):
+        self.ticks.append((done, total, label))
+
+
+def oscillator(theta, t):
+    """Damped oscillator A exp(-t/tau) sin(2 pi f t + phi) + offset (a fit test problem)."""
+    return theta["A"] * jnp.exp(-t / theta["tau"]) * jnp.sin(
+        2 * jnp.pi * theta["f"] * t + theta["phi"]) + theta["offset"]
+
+
+OSC_TRUE = {"A": 2.0, "tau": 0.8, "f": 3.2, "phi": 0.4, "offset": 0.1}
+OSC_SPEC = {
+    "A": ParamSpec(1.0),
+    "tau": ParamSpec(0.5),
+    "f": ParamSpec(3.0, "logit", lower=1.0, upper=6.0),
+    "phi": ParamSpec(0.0, "none", scale=1.0),
+    "offset": ParamSpec(0.0, "none", scale=0.5),
+}

@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from tests._helpers import Recorder
 from trackjax.identify import drop as D
 from trackjax.identify.fit import nrmse
 from trackjax.identify.loop import split_three
-from trackjax.progress import Progress
 from trackjax.protocols import Rig
 
 T_REL = 0.10  # release time of the synthetic drops [s]
@@ -35,20 +35,6 @@ def noise_floor(data, noise, idx):
     """Combined NRMSE of the noise itself: what a perfect model would score."""
     m = np.asarray(data.meas)
     return float(np.sqrt(np.mean([nrmse(noise[i], m[i], idx) ** 2 for i in range(4)])))
-
-
-class Recorder(Progress):
-    """A quiet Progress that records stage messages and ticks (done, total, label)."""
-
-    def __init__(self):
-        super().__init__(quiet=True)
-        self.messages, self.ticks = [], []
-
-    def __call__(self, message):
-        self.messages.append(message)
-
-    def update(self, done, total, label=""):
-        self.ticks.append((done, total, label))
 
 
 @pytest.fixture(scope="module")

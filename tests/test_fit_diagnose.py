@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from tests._helpers import OSC_SPEC, OSC_TRUE, oscillator
 from trackjax.identify.diagnose import diagnose, explain_remaining, rank_candidates
 from trackjax.identify.fit import (
     fit_least_squares,
@@ -20,22 +21,6 @@ from trackjax.identify.params import ParamSpec
 
 
 # ----------------------------------------------------------------------------- models
-def oscillator(theta, t):
-    """Damped oscillator A exp(-t/tau) sin(2 pi f t + phi) + offset."""
-    return theta["A"] * jnp.exp(-t / theta["tau"]) * jnp.sin(
-        2 * jnp.pi * theta["f"] * t + theta["phi"]) + theta["offset"]
-
-
-OSC_TRUE = {"A": 2.0, "tau": 0.8, "f": 3.2, "phi": 0.4, "offset": 0.1}
-OSC_SPEC = {
-    "A": ParamSpec(1.0),
-    "tau": ParamSpec(0.5),
-    "f": ParamSpec(3.0, "logit", lower=1.0, upper=6.0),
-    "phi": ParamSpec(0.0, "none", scale=1.0),
-    "offset": ParamSpec(0.0, "none", scale=0.5),
-}
-
-
 def expo(theta, t):
     return theta["a"] * jnp.exp(-theta["b"] * t) + theta["c"]
 

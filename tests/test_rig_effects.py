@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from tests._helpers import Recorder
 from trackjax.hydraulics.gas import P_ATM
 from trackjax.hydraulics.strut import HPSUnit
 from trackjax.identify import effects as fx
@@ -28,7 +29,6 @@ from trackjax.identify.rig import (
     temperature_ramp,
 )
 from trackjax.presets import load_preset
-from trackjax.progress import Progress
 from trackjax.protocols import Rig
 
 RIGS = {"HanUnitRig": HanUnitRig, "GasDamperRig": GasDamperRig, "QuarterCarRig": QuarterCarRig}
@@ -502,20 +502,6 @@ def test_default_excitations_start_at_rest_and_differ_by_seed():
 
 
 # ---------------------------------------------------------------- the loop's progress
-class _Recorder(Progress):
-    """A quiet Progress that records stage messages and ticks (done, total, label)."""
-
-    def __init__(self):
-        super().__init__(quiet=True)
-        self.messages, self.ticks = [], []
-
-    def __call__(self, message):
-        self.messages.append(message)
-
-    def update(self, done, total, label=""):
-        self.ticks.append((done, total, label))
-
-
 def test_close_the_loop_ticks_over_candidates():
     """close_the_loop: a stage line per fit through progress(message), and
     trackjax.progress.tick over each step's candidate fits (0..n of n). Synthetic gas
@@ -526,7 +512,7 @@ def test_close_the_loop_ticks_over_candidates():
     rec = simulate_rig_record(rig.with_effect("sensor_delay"), {"delay": 3e-3}, t, x,
                               noise_std=2.0, key=jax.random.PRNGKey(1))
     cands = ("sensor_delay", "seal_friction")
-    bar = _Recorder()
+    bar = Recorder()
     res = close_the_loop(rec, rig=rig, candidates=cands, n_starts=1, max_effects=1,
                          progress=bar)
     assert res.report["effects_added"] == ["sensor_delay"]

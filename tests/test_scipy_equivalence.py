@@ -22,10 +22,10 @@ import pytest
 import scipy.signal
 from jax.scipy.special import gammaincc
 
+from tests._helpers import OSC_SPEC, OSC_TRUE, oscillator
 from trackjax.identify.data import load_damper_dyno
 from trackjax.identify.diagnose import diagnose
 from trackjax.identify.fit import fit_least_squares, from_unconstrained, to_unconstrained
-from trackjax.identify.params import ParamSpec
 from trackjax.identify.rig import (
     GasDamperRig,
     default_window,
@@ -192,20 +192,6 @@ def assert_same_minimum(new, theta_old, cost_old, cost_rtol=1e-9, sd_frac=1e-3):
         assert abs(new.theta[k] - v) <= sd_frac * new.stderr[k], (k, new.theta[k], v)
 
 
-def oscillator(theta, t):
-    return theta["A"] * jnp.exp(-t / theta["tau"]) * jnp.sin(
-        2 * jnp.pi * theta["f"] * t + theta["phi"]) + theta["offset"]
-
-
-OSC_SPEC = {
-    "A": ParamSpec(1.0),
-    "tau": ParamSpec(0.5),
-    "f": ParamSpec(3.0, "logit", lower=1.0, upper=6.0),
-    "phi": ParamSpec(0.0, "none", scale=1.0),
-    "offset": ParamSpec(0.0, "none", scale=0.5),
-}
-
-
 def _signals(n=6000, fs=500.0, seed=0):
     t = np.arange(n) / fs
     rng = np.random.default_rng(seed)
@@ -273,7 +259,7 @@ def test_peaks_ranks_and_ljung_box_equal_former():
 # ============================================================ least squares
 def test_trust_region_reaches_the_former_lm_minimum():
     t = np.linspace(0.0, 3.0, 600)
-    y = np.asarray(oscillator({"A": 2.0, "tau": 0.8, "f": 3.2, "phi": 0.4, "offset": 0.1}, t))
+    y = np.asarray(oscillator(OSC_TRUE, t))
     y = y + 0.02 * np.random.default_rng(0).normal(size=t.size)
     idx = np.arange(t.size)
     th_old, run = old_fit(oscillator, jnp.asarray(t), y, OSC_SPEC, idx)
