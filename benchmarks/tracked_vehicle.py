@@ -80,9 +80,9 @@ def objective(base, theta, u, n, dtype, chunk):
         "track.tension_pressure": theta[2],
     })
     k0 = int(round(SETTLE / (DT * SAVE)))
-    load = MODEL.prepare(p).static.wheel_load
-    o = tj.simulate(MODEL, p, u, DT, outputs=("gap", "wheel_force_dyn", "span_jump"),
-                    save_every=SAVE, checkpoint_chunk=chunk, dtype=dtype).out
+    sol = tj.simulate(MODEL, p, u, DT, outputs=("gap", "wheel_force_dyn", "span_jump"),
+                      save_every=SAVE, checkpoint_chunk=chunk, dtype=dtype)
+    o, load = sol.out, sol.prepared.static.wheel_load  # the run's own static solve
 
     def rms(x):
         return jnp.sqrt(jnp.mean(x[k0:] ** 2, axis=0))

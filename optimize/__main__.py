@@ -1,4 +1,4 @@
-"""``python -m optimize [STUDY] [--list] [--out DIR] [--fresh] [--tiny] [--quiet]``: run one study.
+"""``python -m optimize [STUDY] [--list] [--out DIR] [--fresh] [--tiny] [--quiet] [--no-cache]``.
 
 Without a study the built-in default runs (optimize/studies/default.toml: the seed-003
 quarter car, orifice areas A12, A13 and charge pressure p0 for minimum DLC on ISO classes
@@ -14,6 +14,7 @@ import argparse
 import sys
 
 from trackjax.cli import OPTIMIZE_EPILOG, HelpFormatter, add_optimize_arguments, run_guarded
+from trackjax.cli.options import add_no_cache, start_cache
 
 
 def main(argv=None) -> int:
@@ -23,7 +24,9 @@ def main(argv=None) -> int:
         prog="python -m optimize", formatter_class=HelpFormatter, epilog=OPTIMIZE_EPILOG,
         description="Run a design study of optimize/studies/ (the same as trackjax optimize).")
     add_optimize_arguments(ap)
+    add_no_cache(ap)
     args = ap.parse_args(argv)
+    start_cache(args)  # JAX's persistent compilation cache (trackjax/cache.py)
     return run_guarded(args.func, args, "python -m optimize")
 
 

@@ -163,10 +163,10 @@ def inplane_run(params, u, sim: SimConfig) -> dict:
     (trackjax.metrics.vehicles tracked_metrics, with the HPS unit's gas fraction);
     checkpoint chunks of ``trackjax.best_chunk(N, save_every)`` if ``sim.checkpoint``."""
     chunk = best_chunk(sim.n_steps, sim.save_every) if sim.checkpoint else None
-    load = _INPLANE.prepare(params).static.wheel_load
-    o = simulate(_INPLANE, params, u, sim.dt, save_every=sim.save_every, checkpoint_chunk=chunk,
-                 outputs=TRACKED_OUTPUTS).out
-    return tracked_metrics(o, load, sim.dt * sim.save_every, sim.settle,
+    sol = simulate(_INPLANE, params, u, sim.dt, save_every=sim.save_every,
+                   checkpoint_chunk=chunk, outputs=TRACKED_OUTPUTS)
+    load = sol.prepared.static.wheel_load  # the run's own static solve (no second one)
+    return tracked_metrics(sol.out, load, sim.dt * sim.save_every, sim.settle,
                            unit=params.suspension.unit)
 
 

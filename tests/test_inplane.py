@@ -364,3 +364,46 @@ def test_unknown_preset_and_track_switch():
         inplane_preset("halfcar_rig", track=True)
     assert inplane_preset("han2017_vehicle", track=False).track is None
     assert inplane_preset("solomon2011_vehicle").n_wheels == 7
+
+
+# ------------------------------------------------------------------- compile-time structure
+def _max_rel(a, b):
+    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+    assert len(la) == len(lb)
+    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))
+                     / (np.max(np.abs(np.asarray(y))) + 1e-300)) for x, y in zip(la, lb, strict=True))
+
+
+@pytest.mark.parametrize("unit", ["paper", "default"])
+def test_prepare_and_start_equals_prepare_then_initial_state(hps, unit):
+    """The one-scan static solves (level, then the road at t = 0) give prepare's and
+    initial_state's results, for the paper unit and the default unit with hydraulic states."""
+    p = hps if unit == "paper" else strong(inplane_preset("han2017_vehicle"))
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(5, p.n_wheels)) * 0.02
+    u = _inputs(q, np.zeros_like(q))
+    prep, y0 = jax.jit(MODEL.prepare_and_start)(p, u)
+    assert _max_rel(prep.static, jax.jit(MODEL.prepare)(p).static) < 1e-12
+    y_ref = jax.jit(MODEL.initial_state)(p, u)
+    assert _max_rel(y0, y_ref) < 1e-12
+    assert float(jnp.max(jnp.abs(y0.w - jax.jit(MODEL.prepare)(p).static.w))) > 1e-3  # road moved it
+
+
+def test_stage_loop_equals_unrolled_rk4_values_and_gradient(hps):
+    """simulate's RK4 with the stages in a scan (the tracked vehicle's default) equals the
+    written-out stages: outputs, final state and a gradient."""
+    q, qd = smooth_q(T_GRID[:401], delays(hps))
+    u = _inputs(q, qd)
+
+    def run(p, loop):
+        return simulate(MODEL, p, u, DT, outputs=SAFETY_OUTPUTS, stage_loop=loop)
+
+    a, b = jax.jit(lambda p: run(p, True))(hps), jax.jit(lambda p: run(p, False))(hps)
+    assert _max_rel(a.out, b.out) < 1e-10 and _max_rel(a.y_final, b.y_final) < 1e-10
+
+    def j(p0, loop):
+        p = replace(hps, {"suspension.unit.p0": p0})
+        return jnp.mean(run(p, loop).out["gap"] ** 2)
+
+    g = [float(jax.jit(jax.grad(lambda x, lp=lp: j(x, lp)))(f64(6.8e6))) for lp in (True, False)]
+    assert g[0] != 0.0 and abs(g[0] - g[1]) <= 1e-9 * abs(g[1])

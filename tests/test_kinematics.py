@@ -115,3 +115,16 @@ def test_overrides_are_validated_on_construction():
         kin.han2017_arm(arm_length=-0.4)
     with pytest.raises(ValueError, match="stroke that does not grow"):
         kin.han2017_arm(crank_phase=kin.HAN2017_ARM.crank_phase + math.pi)
+
+
+def test_trig_free_stroke_equals_the_angle_form():
+    """stroke_from_travel (no trigonometry in f) equals L(alpha0) - L(alpha(f)) through the
+    angle, and its lever ratio equals the angle form's, over the arm's travel."""
+    arm = kin.HAN2017_ARM
+    f = jnp.linspace(0.0, float(kin.wheel_travel(arm, arm.alpha_bump)) - 1e-3, 201)
+    ref = kin.stroke_of_angle(arm, kin.angle_from_travel(arm, f))
+    assert float(jnp.max(jnp.abs(kin.stroke_from_travel(arm, f) - ref))) < 1e-14
+    ratio_ref = jax.vmap(jax.grad(lambda x: kin.stroke_of_angle(arm, kin.angle_from_travel(arm, x))))(f)
+    assert float(jnp.max(jnp.abs(kin.lever_ratio(arm, f) - ratio_ref))) < 1e-12
+    with pytest.raises(ValueError, match="wheel travel f"):
+        kin.stroke_from_travel(arm, jnp.asarray(5.0))

@@ -58,6 +58,9 @@ class Solution(NamedTuple):
     out: dict of output signals, each shape (M+1, ...).
     y_final: state after the last step (for chaining runs).
     stats: running statistics of the ``running`` outputs (see :func:`simulate`), or None.
+    prepared: ``model.prepare(params)`` as the run used it (e.g. the tracked vehicle's
+      static wheel loads, ``prepared.static.wheel_load``), so that an objective needs no
+      second static solve in its program.
     """
 
     ts: jax.Array
@@ -65,6 +68,7 @@ class Solution(NamedTuple):
     out: dict
     y_final: Any
     stats: dict | None = None
+    prepared: Any = None
 
 
 @params_dataclass
@@ -142,7 +146,7 @@ def _axpy(a, x, y):
     return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
 
 
-def _make_step(f, params, dt, method):
+def _make_step(f, params, dt, method, stage_loop=False):
     def rk4(t, y, u0, uh, u1):
         k1 = f(t, y, (params, u0))
         k2 = f(t + 0.5 * dt, _axpy(0.5 * dt, k1, y), (params, uh))
@@ -152,6 +156,25 @@ def _make_step(f, params, dt, method):
             lambda yi, a, b, c, d: yi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), y, k1, k2, k3, k4
         )
 
+    def rk4_loop(t, y, u0, uh, u1):
+        # rk4's arithmetic (stage state y + c_i k_{i-1}, sum ((k1 + 2 k2) + 2 k3) + k4)
+        # with the vector field traced once, in a scan over the four stages
+        tmap = jax.tree_util.tree_map
+        us = tmap(lambda a, b, c: jnp.stack([a, b, b, c]), u0, uh, u1)
+        dtype = jnp.result_type(*jax.tree_util.tree_leaves(y))
+        cs = jnp.asarray([0.0, 0.5 * dt, 0.5 * dt, dt], dtype=dtype)
+        ws = jnp.asarray([1.0, 2.0, 2.0, 1.0], dtype=dtype)
+
+        def stage(carry, xs):
+            k, acc = carry
+            c, w, u = xs
+            ki = f(t + c, _axpy(c, k, y), (params, u))
+            return (ki, tmap(lambda s, kk: s + w * kk, acc, ki)), None
+
+        zeros = tmap(jnp.zeros_like, y)
+        (_, acc), _ = lax.scan(stage, (zeros, zeros), (cs, ws, us))
+        return tmap(lambda yi, a: yi + (dt / 6.0) * a, y, acc)
+
     def heun(t, y, u0, uh, u1):
         k1 = f(t, y, (params, u0))
         k2 = f(t + dt, _axpy(dt, k1, y), (params, u1))
@@ -160,6 +183,8 @@ def _make_step(f, params, dt, method):
     def euler(t, y, u0, uh, u1):
         return _axpy(dt, f(t, y, (params, u0)), y)
 
+    if method == "rk4" and stage_loop:
+        return rk4_loop
     return {"rk4": rk4, "heun": heun, "euler": euler}[method]
 
 
@@ -180,6 +205,7 @@ def simulate(
     running: tuple[str, ...] = (),
     running_from: int = 0,
     check_dt: bool = True,
+    stage_loop: bool | None = None,
 ) -> Solution:
     """Integrate ``model`` over the input grid with a fixed step.
 
@@ -209,6 +235,11 @@ def simulate(
         method's stability limit for the model's fastest linearised mode and warn above
         the accuracy estimate (:func:`trackjax.stepsize.check_step`); under ``jit`` /
         ``vmap`` nothing is checked (call ``check_step`` at the boundary instead).
+      stage_loop: RK4's four stages as a ``lax.scan`` over one traced vector field (True)
+        or written out (False); None takes the model's ``stage_loop`` attribute (False
+        when it has none). Same arithmetic (results agree to rounding); the loop cuts the
+        compiled program by about three vector fields, which is much of the tracked
+        vehicle's compile time (benchmarks/README.md, "Compile time").
 
     Returns:
       :class:`Solution` with outputs at t0 and after every ``save_every`` steps.
@@ -234,8 +265,15 @@ def simulate(
     u0 = stream.emit(stream.state) if stream is not None else tmap(lambda a: a[0], inputs)
     # a stream gives initial_state a one-sample grid (models read inputs at t0)
     grid = tmap(lambda a: jnp.asarray(a)[None], u0) if stream is not None else inputs
-    if y0 is None:
-        y0 = model.initial_state(params, grid)
+    # a model whose prepare and initial_state solve the same static balance offers
+    # prepare_and_start, which traces that solve once (InplaneModel)
+    both = getattr(model, "prepare_and_start", None)
+    if y0 is None and both is not None:
+        run_params, y0 = both(params, grid)
+    else:
+        run_params = model.prepare(params)
+        if y0 is None:
+            y0 = model.initial_state(params, grid)
     y0 = cast_floats(y0, dtype)
     if check_dt:
         from trackjax.stepsize import check_step
@@ -252,8 +290,9 @@ def simulate(
     if chunk % save_every:
         raise ValueError(f"save_every = {save_every} must divide checkpoint_chunk = {chunk}")
 
-    run_params = model.prepare(params)
-    step = _make_step(model.vector_field, run_params, dt, method)
+    if stage_loop is None:
+        stage_loop = bool(getattr(model, "stage_loop", False))
+    step = _make_step(model.vector_field, run_params, dt, method, stage_loop)
     fdtype = dtype or jnp.result_type(float)
     t_start = t0 + dt * jnp.arange(n, dtype=fdtype)
     k_next = jnp.arange(1, n + 1)  # sample index reached by each step
@@ -368,7 +407,7 @@ def simulate(
             var = m2 / jnp.maximum(cnt, 1.0)
             stats[name] = {"count": cnt, "mean": mean, "var": var,
                            "mean_square": var + mean * mean, "min": lo, "max": hi}
-    return Solution(ts=ts, ys=ys, out=out, y_final=y_final, stats=stats)
+    return Solution(ts=ts, ys=ys, out=out, y_final=y_final, stats=stats, prepared=run_params)
 
 
 def best_chunk(n: int, multiple_of: int = 1) -> int:

@@ -29,7 +29,7 @@ respect to them flow through the live step in the same way.
 Two Jacobians:
 
 * :func:`newton_implicit` - a system of m equations, x of shape (m,). J is a central
-  difference from one vmapped evaluation of r at the 2m points x +- h e_j, with
+  difference from one vmapped evaluation of r at the 2m points x +- h e_j (and at x), with
   h = 0.1 eps^(1/3) (eps the dtype's machine epsilon; 6e-7 in float64): the step that
   balances the truncation error O(h^2) against rounding O(eps/h) (Nocedal & Wright,
   Numerical Optimization, 2nd ed., Springer 2006, sec. 8.1); relative error about 1e-11
@@ -37,7 +37,7 @@ Two Jacobians:
   compile than ``jax.jacfwd`` through residuals that contain forward-mode derivatives
   themselves (the lever ratio of the trailing arm). The steps run in ``lax.fori_loop``.
 * :func:`newton_implicit_elementwise` - independent scalar equations, one per element of
-  x (any shape): the exact slope dr_i/dx_i by one ``jax.jvp``, the steps unrolled.
+  x (any shape): the exact slope dr_i/dx_i by one ``jax.jvp``. The steps run in ``lax.fori_loop``.
 
 Neither safeguards the step: they are for smooth residuals started inside the basin of
 convergence (the vehicle balances start from a load-sharing guess, the unit's rest state
@@ -60,6 +60,8 @@ Residual = Callable[[Any, jax.Array], jax.Array]
 
 
 def _check_steps(n_steps) -> None:
+    if isinstance(n_steps, jax.Array):
+        return  # a traced step count (e.g. one per iteration of an outer scan)
     if int(n_steps) != n_steps or n_steps < 1:
         raise ValueError(f"n_steps = {n_steps!r}; allowed: an integer >= 1 (Newton steps "
                          "before the differentiable one)")
@@ -68,7 +70,7 @@ def _check_steps(n_steps) -> None:
 def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> jax.Array:
     """Root x* of ``residual(params, x)`` for x of shape (m,), differentiable in params.
 
-    ``n_steps`` Newton steps with a central-difference Jacobian under stop_gradient, then
+    ``n_steps`` (an int >= 1, or an integer array, e.g. traced) Newton steps with a central-difference Jacobian under stop_gradient, then
     one live step with the Jacobian held fixed (module docstring). x0: start, shape (m,)
     (no gradient is taken through it). Returns x*, shape (m,).
     """
@@ -80,10 +82,11 @@ def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> 
 
     def step(_, carry):
         x, _ = carry
-        probes = jnp.concatenate([x[None, :] + eye, x[None, :] - eye])
-        r_pm = jax.vmap(lambda xx: residual(p_ng, xx))(probes)
-        jac = ((r_pm[:m] - r_pm[m:]) / (2.0 * h)).T
-        return x - jnp.linalg.solve(jac, residual(p_ng, x)), jac
+        # one vmapped residual at the 2m probes and at x itself (traced once)
+        probes = jnp.concatenate([x[None, :] + eye, x[None, :] - eye, x[None, :]])
+        r_all = jax.vmap(lambda xx: residual(p_ng, xx))(probes)
+        jac = ((r_all[:m] - r_all[m:2 * m]) / (2.0 * h)).T
+        return x - jnp.linalg.solve(jac, r_all[2 * m]), jac
 
     x0 = lax.stop_gradient(x0)
     x, jac = lax.fori_loop(0, n_steps, step, (x0, jnp.eye(m, dtype=x0.dtype)))
@@ -106,8 +109,7 @@ def newton_implicit_elementwise(residual: Residual, params, x0: jax.Array,
         r, slope = jax.jvp(lambda d: residual(p_ng, d), (x,), (jnp.ones_like(x),))
         return x - r / slope, slope
 
-    x = lax.stop_gradient(x0)
-    for _ in range(n_steps):
-        x, slope = step(x)
+    x0 = lax.stop_gradient(x0)
+    x, slope = lax.fori_loop(0, n_steps, lambda _, c: step(c[0]), (x0, jnp.ones_like(x0)))
     x, slope = lax.stop_gradient(x), lax.stop_gradient(slope)
     return x - residual(params, x) / slope

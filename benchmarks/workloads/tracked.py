@@ -108,8 +108,14 @@ def layout_model(model, layout):
     class Relaid(tj.Model):
         """``model`` on the re-laid-out carry (same prepare, same physics)."""
 
+        stage_loop = model.stage_loop
+
         def prepare(self, params):
             return model.prepare(params)
+
+        def prepare_and_start(self, params, inputs):
+            prep, y0 = model.prepare_and_start(params, inputs)
+            return prep, to_carry(y0)
 
         def initial_state(self, params, inputs):
             return to_carry(model.initial_state(params, inputs))
@@ -204,7 +210,7 @@ def tracked_workload(duration=10.0, dt=1e-3, settle=1.0, road_class="E", speed=4
         sol = tj.simulate(m, p, tj.RoadInput(inp["q"], inp["qdot"]), dt, outputs=outputs,
                           save_every=save_every, dtype=dtype, checkpoint_chunk=checkpoint_chunk)
         o = sol.out
-        load = model.prepare(p).static.wheel_load.astype(dtype)
+        load = sol.prepared.static.wheel_load.astype(dtype)  # the run's own static solve
         j0 = k0 // save_every
 
         def rms(v):

@@ -15,6 +15,8 @@ builds its road inputs, batched runs and metrics from the library (trackjax.road
 are written by trackjax/histories.py (``--save``); the reproductions compute in
 trackjax/papers/ and write their documents with trackjax/reproduce/. Long work reports
 through trackjax.progress.Progress (a bar with ETA on stderr), silenced by --quiet.
+Compiled programs are kept in JAX's persistent compilation cache (trackjax/cache.py;
+``--no-cache`` or ``TRACKJAX_CACHE_DIR=off`` turns it off).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from trackjax.cli.commands import (
     run_optimize,
     write_report,
 )
-from trackjax.cli.options import HelpFormatter, number, subparser
+from trackjax.cli.options import HelpFormatter, add_no_cache, number, start_cache, subparser
 from trackjax.cli.simulate import add_simulate
 
 __all__ = ["number", "build_parser", "main", "load_any", "write_report", "HelpFormatter",
@@ -62,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
                "  trackjax optimize --list\n"
                "  trackjax <command> --help    (options of one command)")
     ap.add_argument("--version", action="version", version=f"trackjax {_version()}")
+    add_no_cache(ap)
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sim = subparser(sub, "simulate", "simulate a vehicle on ISO, measured or obstacle roads",
@@ -114,6 +117,7 @@ def main(argv=None) -> int:
         if args.command != "bench":
             ap.error(f"unrecognized arguments: {' '.join(extra)}")
         args.harness_args = list(extra)
+    start_cache(args)
     return run_guarded(args.func, args)
 
 

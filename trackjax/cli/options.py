@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 __all__ = ["HelpFormatter", "number", "count", "nonneg", "enable_x64", "start_jax", "progress_of",
-           "add_quiet", "subparser"]
+           "add_quiet", "subparser", "add_no_cache", "start_cache"]
 
 
 # ----------------------------------------------------------------------------- options
@@ -55,6 +55,21 @@ def enable_x64():
     import jax
 
     jax.config.update("jax_enable_x64", True)
+
+
+def add_no_cache(p) -> None:
+    """The ``--no-cache`` option (JAX's persistent compilation cache, trackjax/cache.py)."""
+    p.add_argument("--no-cache", action="store_true",
+                   help="do not read or write compiled programs in the persistent "
+                        "compilation cache (default: on, in $TRACKJAX_CACHE_DIR or "
+                        "~/.cache/trackjax/jax; TRACKJAX_CACHE_DIR=off also turns it off)")
+
+
+def start_cache(args):
+    """Turn JAX's persistent compilation cache on unless ``--no-cache``; its folder."""
+    from trackjax.cache import enable_compilation_cache
+
+    return enable_compilation_cache(not getattr(args, "no_cache", False))
 
 
 def start_jax():

@@ -412,14 +412,14 @@ def _cmd_simulate_tracked(args) -> int:
     inputs_of = _seed_inputs(inputs)
     check_step(model, params, inputs_of(0), args.dt)
     k = 5 if n % 5 == 0 else 1
-    load = model.prepare(params).static.wheel_load
     unit = getattr(params.suspension, "unit", None)
     say(f"simulating {prof.shape[0]} run(s) ...")
 
     def one(u):
-        o = simulate(model, params, u, args.dt, outputs=TRACKED_OUTPUTS, save_every=k,
-                     check_dt=False).out
-        m = tracked_metrics(o, load, args.dt * k, args.settle, unit=unit)
+        sol = simulate(model, params, u, args.dt, outputs=TRACKED_OUTPUTS, save_every=k,
+                       check_dt=False)
+        load = sol.prepared.static.wheel_load  # the run's own static solve
+        m = tracked_metrics(sol.out, load, args.dt * k, args.settle, unit=unit)
         return {name: m[name] for name in _TRACKED_UNITS}
 
     res = _batched_metrics(one, inputs)

@@ -255,8 +255,8 @@ def _one(base, theta, u, settle, dt, save_every):
         "suspension.unit.p0": theta[1],
         "track.tension_pressure": theta[2],
     })
-    load = MODEL.prepare(p).static.wheel_load
-    o = simulate(MODEL, p, u, dt, outputs=OUTPUTS, save_every=save_every).out
+    sol = simulate(MODEL, p, u, dt, outputs=OUTPUTS, save_every=save_every)
+    o, load = sol.out, sol.prepared.static.wheel_load  # the run's own static solve
     metrics = tracked_metrics(o, load, dt * save_every, settle) | {"static_load": load}
     series = {k: o[k] for k in SERIES if k in o}
     series["tension_dyn"] = o["tension"] - o["tension"][0]

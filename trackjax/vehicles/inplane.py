@@ -302,11 +302,13 @@ class InplanePrepared(NamedTuple):
 
 
 # ----------------------------------------------------------------------- forces
-def _loads(p, z, theta, w, vz, vtheta, vw, q, qd, l_st, t_fixed=None, hyd=None):
+def _loads(p, z, theta, w, vz, vtheta, vw, q, qd, l_st, t_fixed=None, hyd=None, level=None):
     """Forces of the equations of motion (whole in-plane wheel = ``sides`` wheels).
 
     hyd: HPSState of the units, or None: then a suspension with hydraulic states is at
-    rest (static solves; fd = 0) and any other is stateless.
+    rest (static solves; fd = 0) and any other is stateless. t_fixed: a tension [N] in
+    place of the tensioner law; level: a traced bool, True for t_fixed, False for the law
+    (both static solves in one traced Newton, InplaneModel.prepare_and_start).
     """
     n = p.sides
     x = p.stations
@@ -327,8 +329,12 @@ def _loads(p, z, theta, w, vz, vtheta, vw, q, qd, l_st, t_fixed=None, hyd=None):
         t, qf, length = None, jnp.zeros_like(f), None
     else:
         length, grad = trk.loop_length_gradient(p.track, x, f)
-        t = t_fixed if t_fixed is not None else trk.tension(
-            p.track, length - l_st, jnp.sum(grad * fd))
+        if t_fixed is not None and level is None:
+            t = t_fixed
+        else:
+            t = trk.tension(p.track, length - l_st, jnp.sum(grad * fd))
+            if level is not None:
+                t = jnp.where(level, t_fixed, t)
         qf = -n * t * grad
     net = fs - qf
     return dict(f=f, fd=fd, fs=fs, delta=delta, fc=fc, t=t, qf=qf, length=length,
@@ -352,17 +358,18 @@ def _static_guess(p, q):
     return jnp.concatenate([jnp.stack([rm - theta * xm, theta]), w])
 
 
-def _residual(p, x, q, l_st, t_fixed):
+def _residual(p, x, q, l_st, t_fixed, level=None):
     zero = jnp.zeros_like(x[0])
     vw = jnp.zeros_like(q)
-    ld = _loads(p, x[0], x[1], x[2:], zero, zero, vw, q, vw, l_st, t_fixed)
+    ld = _loads(p, x[0], x[1], x[2:], zero, zero, vw, q, vw, l_st, t_fixed, level=level)
     return jnp.concatenate([jnp.stack([ld["hull_force"], ld["hull_moment"]]), ld["wheel_force"]])
 
 
-def _solve_static(p, q, x0, l_st, t_fixed, n_steps):
+def _solve_static(p, q, x0, l_st, t_fixed, n_steps, level=None):
     """x = (z, theta, w) at rest on road heights q (trackjax.solvers.newton_implicit;
     the derivative also flows to q, l_st and t_fixed through the live step)."""
-    return newton_implicit(lambda pp, xx: _residual(pp, xx, q, l_st, t_fixed), p, x0, n_steps)
+    return newton_implicit(lambda pp, xx: _residual(pp, xx, q, l_st, t_fixed, level), p, x0,
+                           n_steps)
 
 
 class InplaneModel(Model):
@@ -371,6 +378,10 @@ class InplaneModel(Model):
     n_newton: Newton steps of the level-ground solve of ``prepare``; n_start: those of
     ``initial_state``, which starts from the level solution shifted by the road.
     """
+
+    # simulate's RK4 traces the vector field once (a scan over the stages): the compiled
+    # program is about three vector fields smaller (benchmarks/README.md, "Compile time")
+    stage_loop = True
 
     def __init__(self, n_newton: int = 30, n_start: int = 8):
         self.n_newton = int(n_newton)
@@ -390,8 +401,13 @@ class InplaneModel(Model):
         t0 = None if p.track is None else trk.static_tension(p.track)
         q = jnp.zeros(p.n_wheels, dtype=jnp.asarray(p.stations).dtype)
         x0 = lax.stop_gradient(_static_guess(p, q))
-        x = _solve_static(p, q, x0, 0.0, t0, self.n_newton)
+        return self._prepared(p, _solve_static(p, q, x0, 0.0, t0, self.n_newton), t0)
+
+    @staticmethod
+    def _prepared(p, x, t0) -> InplanePrepared:
+        """InplanePrepared from the level-ground solution x = (z, theta, w)."""
         zero = jnp.zeros_like(x[0])
+        q = jnp.zeros_like(x[2:])
         ld = _loads(p, x[0], x[1], x[2:], zero, zero, q, q, q, 0.0, t0)
         if p.track is None or t0 is None:
             l_st, l_s, tension = zero, zero, zero
@@ -405,21 +421,69 @@ class InplaneModel(Model):
             unit_state=p.suspension.rest_state(ld["f"]) if p.suspension.has_state else None)
         return InplanePrepared(p, static)
 
-    def initial_state(self, params, inputs):
-        """Rest on the road heights at t = 0 (solved; starts from the level solution)."""
-        prep = self.prepare(params)
-        p, st = prep
-        q = jnp.asarray(inputs.q)[0] + jnp.zeros_like(st.w)
-        x0 = jnp.concatenate([jnp.stack([st.z + jnp.mean(q), st.theta]), st.w + q])
-        x = _solve_static(p, q, x0, st.loop_length, None, self.n_start)
+    @staticmethod
+    def _start_guess(st, q):
+        """Start of the road solve: the level solution shifted by the road heights q."""
+        return jnp.concatenate([jnp.stack([st.z + jnp.mean(q), st.theta]), st.w + q])
+
+    def _state_at(self, prep, x) -> InplaneState:
+        """InplaneState at rest at x = (z, theta, w) (hydraulics at their rest state)."""
+        p = prep.params
         zero = jnp.zeros_like(x[0])
         u0 = self._span_chord(prep, x[0], x[1], x[2:])[0] if p.track is not None else zero
         h = HPSState()
         if p.suspension.has_state:
             h = p.suspension.rest_state(x[2:] - x[0] - p.stations * x[1])
         return InplaneState(z=x[0], vz=zero, theta=x[1], vtheta=zero, w=x[2:],
-                            vw=jnp.zeros_like(q), span_u=u0, span_v=zero, oil_dvol=h.dvol,
+                            vw=jnp.zeros_like(x[2:]), span_u=u0, span_v=zero, oil_dvol=h.dvol,
                             tube_flow=h.flow, gas_temp=h.temp)
+
+    def initial_state(self, params, inputs):
+        """Rest on the road heights at t = 0 (solved; starts from the level solution)."""
+        prep = self.prepare(params)
+        p, st = prep
+        q = jnp.asarray(inputs.q)[0] + jnp.zeros_like(st.w)
+        x = _solve_static(p, q, self._start_guess(st, q), st.loop_length, None, self.n_start)
+        return self._state_at(prep, x)
+
+    def prepare_and_start(self, params, inputs):
+        """(prepare(params), initial_state(params, inputs)) with one traced Newton solve.
+
+        The level-ground solve (tension T0, ``n_newton`` steps) and the solve on the road
+        heights at t = 0 (tensioner law about the level loop length, ``n_start`` steps,
+        started from the level solution shifted by the road) are the two iterations of
+        one ``lax.scan``, so the static balance and its Newton loop are compiled once
+        (trackjax.simulate calls this; the results equal prepare's and initial_state's to
+        rounding, tests/test_inplane.py).
+        """
+        p = params
+        t0 = None if p.track is None else trk.static_tension(p.track)
+        dtype = jnp.asarray(p.stations).dtype
+        q_road = jnp.asarray(inputs.q)[0] + jnp.zeros(p.n_wheels, dtype=dtype)
+        zero_q = jnp.zeros_like(q_road)
+        guess = lax.stop_gradient(_static_guess(p, zero_q))
+        t_fix = (jnp.zeros((), dtype) if t0 is None else t0)
+
+        def phase(carry, xs):
+            x_prev, l_st = carry
+            q, level, n_steps = xs
+            st_prev = InplaneStatic(z=x_prev[0], theta=x_prev[1], w=x_prev[2:], travel=None,
+                                    stroke=None, wheel_load=None, suspension_force=None,
+                                    loop_length=None, tension=None, span_length=None)
+            x0 = jnp.where(level, guess, self._start_guess(st_prev, q))
+            x = _solve_static(p, q, x0, l_st, t_fix if t0 is not None else None, n_steps,
+                              level=level if t0 is not None else None)
+            if p.track is not None:
+                f = x[2:] - x[0] - p.stations * x[1]
+                l_st = jnp.where(level, trk.loop_length_gradient(p.track, p.stations, f)[0],
+                                 l_st)
+            return (x, l_st), x
+
+        xs = (jnp.stack([zero_q, q_road]), jnp.asarray([True, False]),
+              jnp.asarray([self.n_newton, self.n_start]))
+        _, x_both = lax.scan(phase, (guess, jnp.zeros((), dtype)), xs)
+        prep = self._prepared(p, x_both[0], t0)
+        return prep, self._state_at(prep, x_both[1])
 
     def linearisation_states(self, prep, y0):
         """States with every wheel at a travel of ``suspension.linearisation_travels()``

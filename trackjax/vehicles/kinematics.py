@@ -200,12 +200,8 @@ def stroke_of_angle(arm, alpha):
 _ARCSIN_LIMIT = 1.0 - 1e-12
 
 
-def angle_from_travel(arm, f):
-    """alpha(f) = arcsin(sin alpha0 + f/R) [rad] (smooth on the arm's range).
-
-    Concrete inputs with |sin alpha0 + f/R| >= 1 are rejected (ValueError naming f); traced
-    values are clamped just inside +-1 so that an optimiser's trial step stays finite.
-    """
+def _sine_of_travel(arm, f):
+    """sin alpha(f) = sin alpha0 + f/R, checked (concrete) or clamped (traced)."""
     x = jnp.sin(arm.alpha_rebound) + f / arm.arm_length
     if not isinstance(x, jax.core.Tracer):
         xv = np.asarray(x, dtype=float)
@@ -217,12 +213,37 @@ def angle_from_travel(arm, f):
                 f"({np.array2string(lo, precision=4)}, {np.array2string(hi, precision=4)}) m "
                 "(|sin alpha0 + f/R| < 1)"
             )
-    return jnp.arcsin(jnp.clip(x, -_ARCSIN_LIMIT, _ARCSIN_LIMIT))
+    return jnp.clip(x, -_ARCSIN_LIMIT, _ARCSIN_LIMIT)
+
+
+def angle_from_travel(arm, f):
+    """alpha(f) = arcsin(sin alpha0 + f/R) [rad] (smooth on the arm's range).
+
+    Concrete inputs with |sin alpha0 + f/R| >= 1 are rejected (ValueError naming f); traced
+    values are clamped just inside +-1 so that an optimiser's trial step stays finite.
+    """
+    return jnp.arcsin(_sine_of_travel(arm, f))
 
 
 def stroke_from_travel(arm, f):
-    """Stroke s(f) [m] for wheel travel f [m] (any shape, elementwise)."""
-    return stroke_of_angle(arm, angle_from_travel(arm, f))
+    """Stroke s(f) [m] for wheel travel f [m] (any shape, elementwise).
+
+    s = L(alpha0) - |P(alpha(f)) - A| written without trigonometry in f: with
+    x = sin alpha = sin alpha0 + f/R and cos alpha = sqrt(1 - x^2) (alpha in (-90, 90)
+    deg on a trailing arm), the crank pin is
+    P = r_s (cos alpha cos phi - x sin phi, x cos phi + cos alpha sin phi)
+    (the angle-sum identities), equal to cylinder_length(arm, angle_from_travel(arm, f))
+    to rounding. An arcsin, a sine and a cosine fewer per wheel and evaluation; XLA
+    copied them into every fusion that used the angle (benchmarks/README.md, "The
+    vector field by part"). Same range check / clamp as angle_from_travel.
+    """
+    x = _sine_of_travel(arm, f)
+    c = jnp.sqrt(1.0 - x * x)
+    cp, sp = jnp.cos(arm.crank_phase), jnp.sin(arm.crank_phase)
+    px = arm.crank_radius * (c * cp - x * sp)
+    py = arm.crank_radius * (x * cp + c * sp)
+    return cylinder_length(arm, arm.alpha_rebound) - jnp.sqrt(
+        (px - arm.anchor_x) ** 2 + (py - arm.anchor_y) ** 2)
 
 
 def _as_float(x):
