@@ -17,7 +17,11 @@ Parts (CPU time, ``time.process_time``: all threads of this process):
   output at the end, and a lean ``lax.scan`` RK4 with no outputs;
 * ``static``: ``prepare`` + ``initial_state`` (the static solves) per seed;
 * ``layout``: forward per seed-step and compile time, wheel arrays vs 18 scalar leaves;
-* ``compile``: trace / lower / compile time of the pieces and of the 4-parameter gradient.
+* ``compile``: trace / lower / compile time of the pieces and of the 4-parameter gradient;
+* ``parts``: the vector field by part (kinematics, track, HPS units, contact, outputs,
+  whole) over ``--vf-states`` states, trackjax vs the same part in numba vs the arithmetic
+  floor, per evaluation and per seed-step, + a loop check at B = ``--seeds``
+  (benchmarks/tracked_parts.py; writes benchmarks/tracked_parts_results.json).
 """
 
 from __future__ import annotations
@@ -238,8 +242,14 @@ def part_compile(a):
     timed("grad (4 parameters), plain", jax.grad(lambda t: objective(t, None)), theta)
 
 
+def part_parts(a):
+    import tracked_parts
+
+    tracked_parts.run(a.unit, a.vf_states, a.seeds)
+
+
 PARTS = {"vf": part_vf, "loop": part_loop, "static": part_static, "layout": part_layout,
-         "compile": part_compile}
+         "compile": part_compile, "parts": part_parts}
 
 
 def main(argv=None):

@@ -370,8 +370,9 @@ def test_unknown_preset_and_track_switch():
 def _max_rel(a, b):
     la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
     assert len(la) == len(lb)
+    pairs = zip(la, lb, strict=True)
     return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))
-                     / (np.max(np.abs(np.asarray(y))) + 1e-300)) for x, y in zip(la, lb, strict=True))
+                     / (np.max(np.abs(np.asarray(y))) + 1e-300)) for x, y in pairs)
 
 
 @pytest.mark.parametrize("unit", ["paper", "default"])
@@ -386,7 +387,8 @@ def test_prepare_and_start_equals_prepare_then_initial_state(hps, unit):
     assert _max_rel(prep.static, jax.jit(MODEL.prepare)(p).static) < 1e-12
     y_ref = jax.jit(MODEL.initial_state)(p, u)
     assert _max_rel(y0, y_ref) < 1e-12
-    assert float(jnp.max(jnp.abs(y0.w - jax.jit(MODEL.prepare)(p).static.w))) > 1e-3  # road moved it
+    level_w = jax.jit(MODEL.prepare)(p).static.w
+    assert float(jnp.max(jnp.abs(y0.w - level_w))) > 1e-3  # the road moved the wheels
 
 
 def test_stage_loop_equals_unrolled_rk4_values_and_gradient(hps):

@@ -124,7 +124,8 @@ def test_trig_free_stroke_equals_the_angle_form():
     f = jnp.linspace(0.0, float(kin.wheel_travel(arm, arm.alpha_bump)) - 1e-3, 201)
     ref = kin.stroke_of_angle(arm, kin.angle_from_travel(arm, f))
     assert float(jnp.max(jnp.abs(kin.stroke_from_travel(arm, f) - ref))) < 1e-14
-    ratio_ref = jax.vmap(jax.grad(lambda x: kin.stroke_of_angle(arm, kin.angle_from_travel(arm, x))))(f)
+    angle_form = lambda x: kin.stroke_of_angle(arm, kin.angle_from_travel(arm, x))
+    ratio_ref = jax.vmap(jax.grad(angle_form))(f)
     assert float(jnp.max(jnp.abs(kin.lever_ratio(arm, f) - ratio_ref))) < 1e-12
     with pytest.raises(ValueError, match="wheel travel f"):
         kin.stroke_from_travel(arm, jnp.asarray(5.0))

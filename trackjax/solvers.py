@@ -70,9 +70,10 @@ def _check_steps(n_steps) -> None:
 def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> jax.Array:
     """Root x* of ``residual(params, x)`` for x of shape (m,), differentiable in params.
 
-    ``n_steps`` (an int >= 1, or an integer array, e.g. traced) Newton steps with a central-difference Jacobian under stop_gradient, then
-    one live step with the Jacobian held fixed (module docstring). x0: start, shape (m,)
-    (no gradient is taken through it). Returns x*, shape (m,).
+    ``n_steps`` (an int >= 1, or an integer array, e.g. traced) Newton steps with a
+    central-difference Jacobian under stop_gradient, then one live step with the Jacobian
+    held fixed (module docstring). x0: start, shape (m,) (no gradient is taken through
+    it). Returns x*, shape (m,).
     """
     _check_steps(n_steps)
     m = x0.shape[0]
