@@ -171,7 +171,10 @@ def _make_step(f, params, dt, method, stage_loop=False):
             ki = f(t + c, _axpy(c, k, y), (params, u))
             return (ki, tmap(lambda s, kk: s + w * kk, acc, ki)), None
 
-        zeros = tmap(jnp.zeros_like, y)
+        # zeros that carry y's batch dimension under vmap (y * 0, not zeros_like), so
+        # that the scan's batching rule finds its carry batched on the first pass
+        # instead of re-batching the vector field once more at every loop level
+        zeros = tmap(lambda a: a * 0, y)
         (_, acc), _ = lax.scan(stage, (zeros, zeros), (cs, ws, us))
         return tmap(lambda yi, a: yi + (dt / 6.0) * a, y, acc)
 

@@ -54,7 +54,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-__all__ = ["newton_implicit", "newton_implicit_elementwise"]
+__all__ = ["newton_implicit", "newton_implicit_elementwise", "without_derivative"]
 
 Residual = Callable[[Any, jax.Array], jax.Array]
 
@@ -65,6 +65,30 @@ def _check_steps(n_steps) -> None:
     if int(n_steps) != n_steps or n_steps < 1:
         raise ValueError(f"n_steps = {n_steps!r}; allowed: an integer >= 1 (Newton steps "
                          "before the differentiable one)")
+
+
+def without_derivative(fn, *args):
+    """``fn(*args)`` with a zero derivative whose iterations autodiff never traces.
+
+    ``lax.stop_gradient`` on the inputs gives the same zero derivative, but jvp / linearize
+    still trace the loop inside ``fn`` (its body holds the whole residual) to find that out;
+    here ``fn`` is closure-converted (``jax.closure_convert``: closed-over float tracers
+    become explicit arguments; integer or boolean tracers must be passed in ``args``, as
+    closure_convert leaves them closed over) and wrapped in a ``jax.custom_jvp`` whose tangent is zero, so
+    reverse mode adds nothing to trace (benchmarks/README.md, "Compile time").
+    """
+    conv, consts = jax.closure_convert(fn, *args)
+
+    @jax.custom_jvp
+    def frozen(consts, *a):
+        return conv(*a, *consts)
+
+    @frozen.defjvp
+    def frozen_jvp(primals, tangents):
+        out = frozen(*primals)
+        return out, jax.tree_util.tree_map(jnp.zeros_like, out)
+
+    return frozen(consts, *args)
 
 
 def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> jax.Array:
@@ -90,7 +114,15 @@ def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> 
         return x - jnp.linalg.solve(jac, r_all[2 * m]), jac
 
     x0 = lax.stop_gradient(x0)
-    x, jac = lax.fori_loop(0, n_steps, step, (x0, jnp.eye(m, dtype=x0.dtype)))
+    # the Jacobian's start takes x0's batch dimension under vmap (+ 0 x0[0]), so that the
+    # loop's batching rule does not trace the residual a second time
+    jac0 = jnp.eye(m, dtype=x0.dtype) + 0 * x0[0]
+    if isinstance(n_steps, jax.Array):  # traced: an explicit argument (not closed over)
+        x, jac = without_derivative(lambda a, b, k: lax.fori_loop(0, k, step, (a, b)), x0,
+                                    jac0, n_steps)
+    else:
+        x, jac = without_derivative(lambda a, b: lax.fori_loop(0, n_steps, step, (a, b)), x0,
+                                    jac0)
     x, jac = lax.stop_gradient(x), lax.stop_gradient(jac)
     return x - jnp.linalg.solve(jac, residual(params, x))
 
@@ -111,6 +143,8 @@ def newton_implicit_elementwise(residual: Residual, params, x0: jax.Array,
         return x - r / slope, slope
 
     x0 = lax.stop_gradient(x0)
-    x, slope = lax.fori_loop(0, n_steps, lambda _, c: step(c[0]), (x0, jnp.ones_like(x0)))
+    slope0 = jnp.ones_like(x0) + 0 * x0  # batched like x0 under vmap (see newton_implicit)
+    x, slope = without_derivative(
+        lambda a, b: lax.fori_loop(0, n_steps, lambda _, c: step(c[0]), (a, b)), x0, slope0)
     x, slope = lax.stop_gradient(x), lax.stop_gradient(slope)
     return x - residual(params, x) / slope

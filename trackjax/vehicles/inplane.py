@@ -307,7 +307,7 @@ def _loads(p, z, theta, w, vz, vtheta, vw, q, qd, l_st, t_fixed=None, hyd=None, 
 
     hyd: HPSState of the units, or None: then a suspension with hydraulic states is at
     rest (static solves; fd = 0) and any other is stateless. t_fixed: a tension [N] in
-    place of the tensioner law; level: a traced bool, True for t_fixed, False for the law
+    place of the tensioner law; level: a traced 1.0 for t_fixed, 0.0 for the law
     (both static solves in one traced Newton, InplaneModel.prepare_and_start).
     """
     n = p.sides
@@ -334,7 +334,7 @@ def _loads(p, z, theta, w, vz, vtheta, vw, q, qd, l_st, t_fixed=None, hyd=None, 
         else:
             t = trk.tension(p.track, length - l_st, jnp.sum(grad * fd))
             if level is not None:
-                t = jnp.where(level, t_fixed, t)
+                t = jnp.where(level > 0.5, t_fixed, t)
         qf = -n * t * grad
     net = fs - qf
     return dict(f=f, fd=fd, fs=fs, delta=delta, fc=fc, t=t, qf=qf, length=length,
@@ -471,8 +471,10 @@ class InplaneModel(Model):
                                     stroke=None, wheel_load=None, suspension_force=None,
                                     loop_length=None, tension=None, span_length=None)
             x0 = jnp.where(level, guess, self._start_guess(st_prev, q))
+            # the level flag enters the residual as a float (the Newton iterations are
+            # closure-converted, trackjax.solvers.without_derivative)
             x = _solve_static(p, q, x0, l_st, t_fix if t0 is not None else None, n_steps,
-                              level=level if t0 is not None else None)
+                              level=level.astype(dtype) if t0 is not None else None)
             if p.track is not None:
                 f = x[2:] - x[0] - p.stations * x[1]
                 l_st = jnp.where(level, trk.loop_length_gradient(p.track, p.stations, f)[0],
@@ -481,7 +483,10 @@ class InplaneModel(Model):
 
         xs = (jnp.stack([zero_q, q_road]), jnp.asarray([True, False]),
               jnp.asarray([self.n_newton, self.n_start]))
-        _, x_both = lax.scan(phase, (guess, jnp.zeros((), dtype)), xs)
+        # the carry starts batched like the road under vmap (+ 0 q), so that the scan's
+        # batching rule traces the solves once
+        start = (guess + 0 * q_road[0], 0 * q_road[0])
+        _, x_both = lax.scan(phase, start, xs)
         prep = self._prepared(p, x_both[0], t0)
         return prep, self._state_at(prep, x_both[1])
 
