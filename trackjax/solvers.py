@@ -74,8 +74,9 @@ def without_derivative(fn, *args):
     still trace the loop inside ``fn`` (its body holds the whole residual) to find that out;
     here ``fn`` is closure-converted (``jax.closure_convert``: closed-over float tracers
     become explicit arguments; integer or boolean tracers must be passed in ``args``, as
-    closure_convert leaves them closed over) and wrapped in a ``jax.custom_jvp`` whose tangent is zero, so
-    reverse mode adds nothing to trace (benchmarks/README.md, "Compile time").
+    closure_convert leaves them closed over) and wrapped in a ``jax.custom_jvp`` whose
+    tangent is zero, so reverse mode adds nothing to trace (benchmarks/README.md,
+    "Compile time").
     """
     conv, consts = jax.closure_convert(fn, *args)
 
