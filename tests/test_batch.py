@@ -34,6 +34,12 @@ SCRIPT = textwrap.dedent(
 
     ref = simulate_many(fn, params, RoadInput(q, qd))
     res = {}
+    import trackjax.batch as tb
+    tb.CPU_SHARD_CHUNK = 1  # the multi-device CPU default chunks (2 seeds per device here)
+    out = simulate_many(fn, params, RoadInput(q, qd), sharding="all")
+    res["sharded_default_chunk"] = [float(np.max(np.abs(np.asarray(o) / np.asarray(r) - 1)))
+                                    for o, r in zip(out, ref)] + [int(out[0].shape[0])]
+    tb.CPU_SHARD_CHUNK = 256
     for name, kw in {"sharded": dict(sharding="all"),
                      "sharded_chunked": dict(sharding="all", batch_size=2),
                      "chunked": dict(batch_size=3)}.items():
@@ -56,7 +62,7 @@ def test_sharded_and_chunked_equal_single_device():
     line = [ln for ln in run.stdout.splitlines() if ln.startswith("RESULT ")][-1]
     res = json.loads(line[len("RESULT "):])
     assert res["devices"] == 4
-    for name in ("sharded", "sharded_chunked", "chunked"):
+    for name in ("sharded", "sharded_chunked", "chunked", "sharded_default_chunk"):
         dev_var, dev_z, b = res[name]
         assert b == 7, name  # padding trimmed
         assert dev_var <= 1e-12 and dev_z <= 1e-12, (name, dev_var, dev_z)

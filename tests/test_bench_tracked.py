@@ -146,3 +146,22 @@ def test_layout_carry_leaves_counted_from_the_model(setup):
     assert leaves == {"wheel arrays": 8 + n_unit_states, "scalar leaves": c.n_state,
                       "one vector": 1}
     assert all(isinstance(layout_model(model, lay), tj.Model) for lay in TRACKED_LAYOUTS)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba (bench extra)")
+def test_vector_field_parts_agree_with_their_numba_twins():
+    """Every part of benchmarks/tracked_parts.py (kinematics, track, units, contact,
+    outputs, the whole vector field) equals the same equations in numba (64 states)."""
+    import tracked_parts as tp
+
+    params, model, prep, c, ys, qs, qds = tp.make_inputs("default", 64)
+    fns = tp.jax_parts(params, model, prep, c.flags)
+    kin_args = jnp.asarray(tp.part_arguments(c, ys, qs, qds, None)["kinematics"][0])
+    s_i = jax.jit(jax.vmap(fns["kinematics"]))(kin_args)
+    args = tp.part_arguments(c, ys, qs, qds, tuple(np.asarray(v) for v in s_i))
+    _, nb_out = tp.numba_calls(c, args)
+    for name in tp.PARTS:
+        res = jax.jit(jax.vmap(fns[name]))(*(jnp.asarray(v) for v in args[name]))
+        res = res if isinstance(res, tuple) else (res,)
+        err = max(tp.relative_error(r, ref) for r, ref in zip(res, nb_out[name], strict=True))
+        assert err <= tp.AGREE_RTOL, (name, err)

@@ -33,7 +33,7 @@ import numpy as np
 from jax import lax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["AXIS", "seed_mesh", "shard_seeds", "many", "simulate_many", "use_all_cores"]
+__all__ = ["AXIS", "CPU_SHARD_CHUNK", "seed_mesh", "shard_seeds", "many", "simulate_many", "use_all_cores"]
 
 AXIS = "seeds"
 
@@ -67,10 +67,30 @@ def _check_batch_size(batch_size):
         raise ValueError(f"batch_size = {batch_size!r}; allowed: None or an integer >= 1")
 
 
-def _per_device(fn, batch_size):
-    if batch_size is None:
+CPU_SHARD_CHUNK = 256
+"""Seeds per vmapped chunk on each device of a multi-device CPU mesh when ``batch_size`` is
+None (:func:`many`). Why: with 2 host devices on the 2-core machine, jax/jaxlib 0.10.2,
+the sharded tracked vehicle deadlocks once a device's vmapped batch reaches 512 seeds
+(B = 1024; B = 768 runs), for any run length: every XLA thread waits in Eigen's thread
+pool (``WaitForWork``) and none holds work, an XLA:CPU runtime hang we could not
+reduce further (benchmarks/README.md, "The sharded hang"). Chunks of 256 run, as
+per-device batches of up to 384 did."""
+
+
+def _per_device(fn, batch_size, cpu_mesh=False):
+    if batch_size is None and not cpu_mesh:
         return jax.vmap(fn, in_axes=(None, 0))
-    return lambda p, xs: lax.map(lambda x: fn(p, x), xs, batch_size=int(batch_size))
+
+    def body(p, xs):
+        k = batch_size
+        if k is None:  # multi-device CPU mesh: the safe chunk (CPU_SHARD_CHUNK)
+            n = jax.tree_util.tree_leaves(xs)[0].shape[0]
+            if n <= CPU_SHARD_CHUNK:
+                return jax.vmap(fn, in_axes=(None, 0))(p, xs)
+            k = CPU_SHARD_CHUNK
+        return lax.map(lambda x: fn(p, x), xs, batch_size=int(k))
+
+    return body
 
 
 def many(fn: Callable, *, sharding=None, batch_size: int | None = None) -> Callable:
@@ -79,11 +99,15 @@ def many(fn: Callable, *, sharding=None, batch_size: int | None = None) -> Calla
     Returns ``g(params, inputs)`` mapping inputs with a leading seed axis (already padded
     to a multiple of the device count when sharded; :func:`simulate_many` does that) to
     results with the same leading axis. Build it once and call it many times: each
-    ``many`` call makes a new compiled function.
+    ``many`` call makes a new compiled function. On a mesh of several CPU devices,
+    ``batch_size=None`` runs each device's seeds in chunks of :data:`CPU_SHARD_CHUNK`
+    (a deadlock of XLA:CPU at larger per-device batches; see there).
     """
     _check_batch_size(batch_size)
     mesh = _mesh_of(sharding)
-    body = _per_device(fn, batch_size)
+    cpu_mesh = (mesh is not None and mesh.devices.size > 1
+                and all(d.platform == "cpu" for d in mesh.devices.flat))
+    body = _per_device(fn, batch_size, cpu_mesh)
     if mesh is None:
         return jax.jit(body)
     spec = PartitionSpec(AXIS)
