@@ -33,7 +33,8 @@ import numpy as np
 from jax import lax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["AXIS", "CPU_SHARD_CHUNK", "seed_mesh", "shard_seeds", "many", "simulate_many", "use_all_cores"]
+__all__ = ["AXIS", "CPU_SHARD_CHUNK", "seed_mesh", "shard_seeds", "many", "simulate_many",
+           "use_all_cores"]
 
 AXIS = "seeds"
 
