@@ -72,11 +72,15 @@ def linear_eigenvalues(model, params, inputs, states=None) -> dict:
     """
     u0 = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[0], inputs)
     first = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[:1], inputs)  # one shape for all
-    prepared = _prepare(model, params)
     if states is None:
-        y0 = _initial_state(model, params, first)
+        if getattr(model, "prepare_and_start", None) is not None:  # one static solve
+            prepared, y0 = _prepare_and_start(model, params, first)
+        else:
+            prepared, y0 = _prepare(model, params), _initial_state(model, params, first)
         states = {"static equilibrium": y0}
         states.update(model.linearisation_states(prepared, y0))
+    else:
+        prepared = _prepare(model, params)
     flats = jnp.stack([ravel_pytree(y)[0] for y in states.values()])
     template = next(iter(states.values()))
     jac = np.asarray(_jacobians(model, template, flats, prepared, u0), dtype=float)
@@ -93,6 +97,11 @@ def _prepare(model, params):
 @partial(jax.jit, static_argnums=0)
 def _initial_state(model, params, inputs):
     return model.initial_state(params, inputs)
+
+
+@partial(jax.jit, static_argnums=0)
+def _prepare_and_start(model, params, inputs):
+    return model.prepare_and_start(params, inputs)
 
 
 @partial(jax.jit, static_argnums=0)
