@@ -42,14 +42,7 @@ DT = 1e-3
 OUTPUTS = ("gap", "wheel_force_dyn", "span_jump")
 
 
-def _cpu(fn, repeats=3):
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+from tracked_parts import cpu_time as _cpu  # noqa: E402  (least CPU time after a warm-up)
 
 
 def _setup(b, n, unit):
