@@ -33,7 +33,7 @@ FIELDS = ("p0", "tube_diameter", "v0", "tube_length", "f_piston", "f_rod",
 def main():
     base = tj.inplane_preset("han2017_vehicle")
     u_np, n = tv.make_inputs(base, 4, 1.0)
-    u = tv._shard(jax.tree_util.tree_map(jnp.asarray, u_np))
+    u = tv.shard(jax.tree_util.tree_map(jnp.asarray, u_np))
     unit = base.suspension.unit
     theta = jnp.concatenate([jnp.full(6, float(getattr(unit, f))) for f in FIELDS]
                             + [jnp.asarray([6.2e6])])

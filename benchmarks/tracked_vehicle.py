@@ -92,7 +92,7 @@ def objective(base, theta, u, n, dtype, chunk):
             + rms(o["span_jump"]) / (0.05 / 3))
 
 
-def _shard(tree):
+def shard(tree):
     """Seeds split over the devices (``trackjax.shard_seeds``) when B divides evenly; else
     one device (padding would change the mean over seeds)."""
     devs = jax.devices()
@@ -121,7 +121,7 @@ def main():
     for name in ARGS.dtypes.split(","):
         dtype = {"float64": jnp.float64, "float32": jnp.float32}[name]
         theta = jnp.asarray([6.8e6, 6e-3, 6.2e6], dtype=dtype)
-        u = _shard(jax.tree_util.tree_map(lambda a, dt=dtype: jnp.asarray(a, dt), u_np))
+        u = shard(jax.tree_util.tree_map(lambda a, dt=dtype: jnp.asarray(a, dt), u_np))
 
         def fwd(th, uu, dtype=dtype):
             return jax.vmap(lambda x: objective(base, th, x, n, dtype, None))(uu)
