@@ -159,8 +159,9 @@ def test_vector_field_parts_agree_with_their_numba_twins():
     kin_args = jnp.asarray(tp.part_arguments(c, ys, qs, qds, None)["kinematics"][0])
     s_i = jax.jit(jax.vmap(fns["kinematics"]))(kin_args)
     args = tp.part_arguments(c, ys, qs, qds, tuple(np.asarray(v) for v in s_i))
-    _, nb_out = tp.numba_calls(c, args)
+    calls, nb_out = tp.numba_calls(c, args)
     for name in tp.PARTS:
+        calls[name]()  # fills nb_out[name]
         res = jax.jit(jax.vmap(fns[name]))(*(jnp.asarray(v) for v in args[name]))
         res = res if isinstance(res, tuple) else (res,)
         err = max(tp.relative_error(r, ref) for r, ref in zip(res, nb_out[name], strict=True))
