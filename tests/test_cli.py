@@ -93,7 +93,9 @@ def test_optimize_subcommand_is_python_m_optimize():
     assert args.func is run_optimize
     ap = argparse.ArgumentParser()
     add_optimize_arguments(ap)
-    same = {k: v for k, v in vars(args).items() if k != "command"}
+    # "command" and the global --no-cache belong to the trackjax parser itself
+    same = {k: v for k, v in vars(args).items() if k not in ("command", "no_cache")}
+    assert args.no_cache is False
     assert vars(ap.parse_args(["seed003_dlc", "--tiny", "--out", "x"])) == same
     assert build_parser().parse_args(["optimize"]).study == "default"
     with pytest.raises(SystemExit) as exc:
