@@ -19,7 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import jax
 
-__all__ = ["Model", "Strut", "Unit", "Suspension", "Rig"]
+__all__ = ["Model", "Strut", "Unit", "Suspension", "Rig", "prepare_and_start"]
 
 PyTree = Any
 
@@ -57,6 +57,20 @@ class Model(Protocol):
 
     def linearisation_states(self, prepared: PyTree, y0: PyTree) -> dict:
         return {}
+
+
+def prepare_and_start(model, params, inputs) -> tuple[PyTree, PyTree]:
+    """(model.prepare(params), model.initial_state(params, inputs)).
+
+    A model whose prepare and initial_state solve the same static balance offers its own
+    ``prepare_and_start``, which traces that solve once (InplaneModel); trackjax.simulate
+    and trackjax.stepsize call this function, so that every caller takes the one-solve
+    path where it exists.
+    """
+    both = getattr(model, "prepare_and_start", None)
+    if both is not None:
+        return both(params, inputs)
+    return model.prepare(params), model.initial_state(params, inputs)
 
 
 @runtime_checkable

@@ -43,6 +43,7 @@ from jax import lax
 
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_positive
+from trackjax.protocols import prepare_and_start
 
 __all__ = ["InputStream", "Solution", "simulate", "half_step_times", "n_steps_of",
            "cast_floats"]
@@ -268,15 +269,10 @@ def simulate(
     u0 = stream.emit(stream.state) if stream is not None else tmap(lambda a: a[0], inputs)
     # a stream gives initial_state a one-sample grid (models read inputs at t0)
     grid = tmap(lambda a: jnp.asarray(a)[None], u0) if stream is not None else inputs
-    # a model whose prepare and initial_state solve the same static balance offers
-    # prepare_and_start, which traces that solve once (InplaneModel)
-    both = getattr(model, "prepare_and_start", None)
-    if y0 is None and both is not None:
-        run_params, y0 = both(params, grid)
+    if y0 is None:  # one static solve where the model offers it (protocols.py)
+        run_params, y0 = prepare_and_start(model, params, grid)
     else:
         run_params = model.prepare(params)
-        if y0 is None:
-            y0 = model.initial_state(params, grid)
     y0 = cast_floats(y0, dtype)
     if check_dt:
         from trackjax.stepsize import check_step

@@ -118,12 +118,9 @@ def newton_implicit(residual: Residual, params, x0: jax.Array, n_steps: int) -> 
     # the Jacobian's start takes x0's batch dimension under vmap (+ 0 x0[0]), so that the
     # loop's batching rule does not trace the residual a second time
     jac0 = jnp.eye(m, dtype=x0.dtype) + 0 * x0[0]
-    if isinstance(n_steps, jax.Array):  # traced: an explicit argument (not closed over)
-        x, jac = without_derivative(lambda a, b, k: lax.fori_loop(0, k, step, (a, b)), x0,
-                                    jac0, n_steps)
-    else:
-        x, jac = without_derivative(lambda a, b: lax.fori_loop(0, n_steps, step, (a, b)), x0,
-                                    jac0)
+    # the step count is an argument (an integer tracer may not be closed over)
+    x, jac = without_derivative(lambda a, b, k: lax.fori_loop(0, k, step, (a, b)), x0, jac0,
+                                jnp.asarray(n_steps))
     x, jac = lax.stop_gradient(x), lax.stop_gradient(jac)
     return x - jnp.linalg.solve(jac, residual(params, x))
 

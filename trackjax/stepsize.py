@@ -41,6 +41,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from trackjax._validate import check_choice, check_positive
+from trackjax.protocols import prepare_and_start
 
 __all__ = ["StepSizeWarning", "ACCURACY_LIMIT", "linear_eigenvalues", "max_stable_dt",
            "step_report", "check_step"]
@@ -73,10 +74,7 @@ def linear_eigenvalues(model, params, inputs, states=None) -> dict:
     u0 = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[0], inputs)
     first = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[:1], inputs)  # one shape for all
     if states is None:
-        if getattr(model, "prepare_and_start", None) is not None:  # one static solve
-            prepared, y0 = _prepare_and_start(model, params, first)
-        else:
-            prepared, y0 = _prepare(model, params), _initial_state(model, params, first)
+        prepared, y0 = _prepare_and_start(model, params, first)
         states = {"static equilibrium": y0}
         states.update(model.linearisation_states(prepared, y0))
     else:
@@ -95,13 +93,8 @@ def _prepare(model, params):
 
 
 @partial(jax.jit, static_argnums=0)
-def _initial_state(model, params, inputs):
-    return model.initial_state(params, inputs)
-
-
-@partial(jax.jit, static_argnums=0)
 def _prepare_and_start(model, params, inputs):
-    return model.prepare_and_start(params, inputs)
+    return prepare_and_start(model, params, inputs)  # one static solve where offered
 
 
 @partial(jax.jit, static_argnums=0)

@@ -422,9 +422,10 @@ class InplaneModel(Model):
         return InplanePrepared(p, static)
 
     @staticmethod
-    def _start_guess(st, q):
-        """Start of the road solve: the level solution shifted by the road heights q."""
-        return jnp.concatenate([jnp.stack([st.z + jnp.mean(q), st.theta]), st.w + q])
+    def _start_guess(z, theta, w, q):
+        """Start of the road solve: the level solution (z, theta, w) shifted by the road
+        heights q."""
+        return jnp.concatenate([jnp.stack([z + jnp.mean(q), theta]), w + q])
 
     def _state_at(self, prep, x) -> InplaneState:
         """InplaneState at rest at x = (z, theta, w) (hydraulics at their rest state)."""
@@ -443,7 +444,8 @@ class InplaneModel(Model):
         prep = self.prepare(params)
         p, st = prep
         q = jnp.asarray(inputs.q)[0] + jnp.zeros_like(st.w)
-        x = _solve_static(p, q, self._start_guess(st, q), st.loop_length, None, self.n_start)
+        x0 = self._start_guess(st.z, st.theta, st.w, q)
+        x = _solve_static(p, q, x0, st.loop_length, None, self.n_start)
         return self._state_at(prep, x)
 
     def prepare_and_start(self, params, inputs):
@@ -462,18 +464,14 @@ class InplaneModel(Model):
         q_road = jnp.asarray(inputs.q)[0] + jnp.zeros(p.n_wheels, dtype=dtype)
         zero_q = jnp.zeros_like(q_road)
         guess = lax.stop_gradient(_static_guess(p, zero_q))
-        t_fix = (jnp.zeros((), dtype) if t0 is None else t0)
 
         def phase(carry, xs):
             x_prev, l_st = carry
             q, level, n_steps = xs
-            st_prev = InplaneStatic(z=x_prev[0], theta=x_prev[1], w=x_prev[2:], travel=None,
-                                    stroke=None, wheel_load=None, suspension_force=None,
-                                    loop_length=None, tension=None, span_length=None)
-            x0 = jnp.where(level, guess, self._start_guess(st_prev, q))
+            x0 = jnp.where(level, guess, self._start_guess(x_prev[0], x_prev[1], x_prev[2:], q))
             # the level flag enters the residual as a float (the Newton iterations are
             # closure-converted, trackjax.solvers.without_derivative)
-            x = _solve_static(p, q, x0, l_st, t_fix if t0 is not None else None, n_steps,
+            x = _solve_static(p, q, x0, l_st, t0, n_steps,
                               level=level.astype(dtype) if t0 is not None else None)
             if p.track is not None:
                 f = x[2:] - x[0] - p.stations * x[1]
