@@ -7,10 +7,27 @@ the difference between two designs and the gradient carry no road-sampling noise
 own. Per condition k and seed s one simulation gives the metrics m_j(x; k, s) (tables
 below); the objective is
 
-    J(x) = sum_k w_k sum_j alpha_j  mbar_kj(x) / mbar_kj(x_base)
-         + rho sum_k w_k sum_{j in C} max(0, mbar_kj(x) / L_j - 1)^2,
+    J(x) = sum_k w_k sum_j alpha_j  r_kj(x) / r_kj(x_base)
+         + rho sum_k w_k sum_{j in C} max(0, r_kj(x) / L_j - 1)^2,
 
+    r_kj = mbar_kj + k_r s_kj   (robust form; k_r = ``robust_k``, default 0),
     mbar_kj = (1/S) sum_s m_j(x; k, s)   (Monte Carlo expectation over road seeds),
+    s_kj = sample standard deviation of m_j(x; k, s) over the S seeds.
+
+With k_r > 0 a constraint r_kj <= L_j is a chance constraint: under a normal spread over
+road realisations it holds for a fraction Phi(k_r) of roads (k_r = 1.28: 90 %), and the
+terms penalise the spread as well as the mean (mean + k std). With k_r = 0 everything
+below reads with r = mbar.
+
+Augmented Lagrangian (``Problem.with_multipliers``): with multipliers lam_kj >= 0 the
+penalty term is the Powell-Hestenes-Rockafellar form with penalty 2 rho,
+
+    P = sum_k w_k sum_{j in C} (max(0, lam_kj + 2 rho g_kj)^2 - lam_kj^2) / (4 rho),
+    g_kj = r_kj / L_j - 1,
+
+which is the exterior penalty above at lam = 0; the first-order multiplier update is
+lam <- max(0, lam + 2 rho g) (optimize/run.py). ``aux["merit"]`` is always the exterior
+penalty objective (lam = 0), the value every method is compared on.
 
 with sum_k w_k = 1. Comfort and safety terms are normalised by their value at the baseline
 design, so J(x_base) = sum_j alpha_j when no constraint is violated and the weights
@@ -206,21 +223,36 @@ def _compiled(design: Design, model: str, sim: SimConfig, names: tuple):
     def value(u, base, data):
         m = metrics(u, base, data["inputs"])
         k = data["cond_w"].shape[0]
-        mbar = m.reshape(k, -1, m.shape[-1]).mean(axis=1)  # (K, M)
+        per = m.reshape(k, -1, m.shape[-1])  # (K, S, M)
+        mbar = per.mean(axis=1)  # (K, M)
+        # robust form: mean + k std over seeds (sample std; k = 0: the plain mean)
+        var = jnp.sum((per - mbar[:, None, :]) ** 2, axis=1) / max(per.shape[1] - 1, 1)
+        pos = var > 0
+        std = jnp.where(pos, jnp.sqrt(jnp.where(pos, var, 1.0)), 0.0)  # finite gradient at 0
+        mrob = mbar + data["robust_k"] * std
         alpha, limit, cmask = (data[k][None, :] for k in ("alpha", "limit", "cmask"))  # (1, M)
-        terms = jnp.sum(data["cond_w"][:, None] * alpha * mbar / data["ref"])
-        g = mbar / limit - 1.0
-        viol = jnp.where(cmask > 0, jnp.maximum(g, 0.0), 0.0)
-        pen = data["rho"] * jnp.sum(data["cond_w"][:, None] * viol ** 2)
+        w = data["cond_w"][:, None]
+        terms = jnp.sum(w * alpha * mrob / data["ref"])
+        g = jnp.where(cmask > 0, mrob / limit - 1.0, -1.0)  # (K, M) constraint values
+        rho, lam = data["rho"], data["lam"]
+        # Powell-Hestenes-Rockafellar augmented Lagrangian with multipliers lam (K, M);
+        # lam = 0 is the exterior quadratic penalty rho max(0, g)^2 (module doc)
+        safe_rho = jnp.maximum(rho, 1e-300)
+        phr = (jnp.maximum(lam + 2.0 * rho * g, 0.0) ** 2 - lam ** 2) / (4.0 * safe_rho)
+        pen = jnp.sum(w * jnp.where(cmask > 0, phr, 0.0))
+        ext = rho * jnp.sum(w * jnp.where(cmask > 0, jnp.maximum(g, 0.0), 0.0) ** 2)
         j = terms + pen
         gas = jnp.min(m[:, i_gas])
         valid = jnp.all(jnp.isfinite(m)) & (gas >= GAS_FRAC_MIN)
         if "peak_acc" in names:
             valid = valid & (jnp.max(m[:, names.index("peak_acc")]) < DIVERGED_ACC)
         j = jnp.where(valid, j, INVALID_J)
-        cons = jnp.max(jnp.where(cmask > 0, mbar / limit, -jnp.inf), axis=0)
+        merit = jnp.where(valid, terms + ext, INVALID_J)
+        cons = jnp.max(jnp.where(cmask > 0, mrob / limit, -jnp.inf), axis=0)
         aux = {"terms": terms, "penalty": pen, "gas_frac_min": gas, "valid": valid,
-               "mbar": mbar, "constraint_ratio": cons}
+               "mbar": mbar, "mstd": std, "constraint_ratio": cons, "g": g,
+               "merit": merit, "violation": jnp.sum(w * jnp.where(cmask > 0, jnp.maximum(
+                   g, 0.0), 0.0) ** 2)}
         return j, aux
 
     return jax.jit(metrics), value
@@ -231,11 +263,15 @@ class Problem:
 
     model: "quarter_car" or "inplane"; base: parameter pytree; design: Design;
     conditions: Conditions; sim: SimConfig; terms: {metric: alpha}; constraints:
-    {metric: limit}; penalty: rho.
+    {metric: limit}; penalty: rho; robust_k: k of the robust form mean + k std over seeds
+    (module doc; 0: the seed mean); inputs: road inputs (default: drawn from sim.seed);
+    ref: normalisation (K, M) (default: the baseline design's metrics; pass another
+    problem's ``data["ref"]`` to evaluate on fresh seeds with the same J scale).
     """
 
     def __init__(self, model, base, design: Design, conditions, sim: SimConfig, terms: dict,
-                 constraints: dict | None = None, penalty: float = 100.0, inputs=None):
+                 constraints: dict | None = None, penalty: float = 100.0, inputs=None,
+                 robust_k: float = 0.0, ref=None):
         if model not in MODELS:
             raise ValueError(f"model = {model!r}; allowed: {', '.join(MODELS)}")
         self.model, self.base, self.design = model, base, design.validate().check(base)
@@ -252,7 +288,13 @@ class Problem:
             raise ValueError("objective terms: at least one metric with a weight")
         if not (math.isfinite(penalty) and penalty >= 0):
             raise ValueError(f"penalty = {penalty!r}; allowed: finite >= 0")
+        if not (math.isfinite(robust_k) and 0 <= robust_k <= 5):
+            raise ValueError(f"robust_k = {robust_k!r}; allowed: [0, 5] (mean + k std)")
+        if robust_k > 0 and self.sim.n_seeds < 2:
+            raise ValueError(f"robust_k = {robust_k} needs n_seeds >= 2 (a std over seeds); "
+                             f"got n_seeds = {self.sim.n_seeds}")
         self.terms, self.constraints, self.penalty = dict(terms), constraints, float(penalty)
+        self.robust_k = float(robust_k)
         self.step_report = step_check(model, base, self.sim.dt)
         self._metrics, self._value = _compiled(self.design, model, self.sim, self.names)
         w = np.array([c.weight for c in self.conditions])
@@ -268,13 +310,38 @@ class Problem:
         self.data = {"inputs": self.inputs, "cond_w": jnp.asarray(w / w.sum()),
                      "alpha": jnp.asarray(alpha), "limit": jnp.asarray(limit),
                      "cmask": jnp.asarray(cmask), "rho": jnp.asarray(self.penalty),
-                     "ref": jnp.ones((len(self.conditions), len(self.names)))}
-        base_m = self.metric_means(design.u0())
+                     "ref": jnp.ones((len(self.conditions), len(self.names))),
+                     "lam": jnp.zeros((len(self.conditions), len(self.names))),
+                     "robust_k": jnp.asarray(self.robust_k)}
+        base_all = self.metrics(design.u0())  # (K, S, M)
+        base_m = base_all.mean(axis=1)
         if not np.all(np.isfinite(base_m)):
             raise FloatingPointError("the baseline design gives non-finite metrics")
-        ref = np.where(np.abs(base_m) > 0, base_m, 1.0)
+        if ref is None:  # the robust value of the baseline, so J(x_base) = sum alpha
+            rob = base_m + self.robust_k * (base_all.std(axis=1, ddof=1)
+                                            if self.sim.n_seeds > 1 else 0.0)
+            ref = np.where(np.abs(rob) > 0, rob, 1.0)
         self.data["ref"] = jnp.asarray(ref)
         self.baseline_metrics = base_m
+
+    def fresh_seeds(self, seed: int) -> "Problem":
+        """The same problem on road seeds drawn from ``seed`` (out-of-sample evaluation),
+        with this problem's normalisation ``ref`` so that J values compare."""
+        if seed == self.sim.seed:
+            raise ValueError(f"seed = {seed} is the optimisation's own seed; allowed: another")
+        return Problem(self.model, self.base, self.design, self.conditions,
+                       dataclasses.replace(self.sim, seed=int(seed)), self.terms,
+                       self.constraints, self.penalty, robust_k=self.robust_k,
+                       ref=np.asarray(self.data["ref"]))
+
+    def with_multipliers(self, lam) -> None:
+        """Set the augmented-Lagrangian multipliers lam (K, M) >= 0 (0: exterior penalty)."""
+        lam = np.asarray(lam, dtype=float)
+        if lam.shape != (len(self.conditions), len(self.names)) or np.any(~np.isfinite(lam)) \
+                or np.any(lam < 0):
+            raise ValueError(f"multipliers: shape {lam.shape}; allowed: finite >= 0 of shape "
+                             f"{(len(self.conditions), len(self.names))}")
+        self.data["lam"] = jnp.asarray(lam)
 
     @property
     def sims_per_eval(self) -> int:
@@ -343,6 +410,18 @@ class Problem:
         (j, aux), g = _jit_vg(self._value)(jnp.asarray(u), self.base, self.data)
         return float(j), np.asarray(g), jax.tree_util.tree_map(np.asarray, aux)
 
+    def values(self, us):
+        """(J (P,), aux with a leading P axis) of P designs ``us`` (P, n) in one vmapped,
+        forward-only call (a CMA-ES population, the starts of a multi-start); P
+        simulation-equivalents per design, as P calls of value_aux."""
+        j, aux = _jit_values(self._value)(jnp.asarray(us), self.base, self.data)
+        return np.asarray(j), jax.tree_util.tree_map(np.asarray, aux)
+
+    def values_and_grads(self, us):
+        """(J (P,), dJ/du (P, n), aux) of P designs in one vmapped value_and_grad call."""
+        (j, aux), g = _jit_vgs(self._value)(jnp.asarray(us), self.base, self.data)
+        return np.asarray(j), np.asarray(g), jax.tree_util.tree_map(np.asarray, aux)
+
     def describe_metrics(self, mbar) -> dict:
         """{condition label: {metric: value}} of a (K, M) mean-metric array."""
         return {f"{c.road_class}@{c.speed_kmh:g}": {k: float(mbar[i, j])
@@ -358,6 +437,16 @@ def _jit_value(value):
 @functools.lru_cache(maxsize=16)
 def _jit_vg(value):
     return jax.jit(jax.value_and_grad(value, has_aux=True))
+
+
+@functools.lru_cache(maxsize=16)
+def _jit_values(value):
+    return jax.jit(jax.vmap(value, in_axes=(0, None, None)))
+
+
+@functools.lru_cache(maxsize=16)
+def _jit_vgs(value):
+    return jax.jit(jax.vmap(jax.value_and_grad(value, has_aux=True), in_axes=(0, None, None)))
 
 
 def quarter_car_base(preset="seed003_truck", strut="model2", **overrides):

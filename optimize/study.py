@@ -155,7 +155,8 @@ def build_problem(st, conditions=None, terms=None, variables=None, base=None, in
     ob = st.get("objective", {})
     return Problem(st["model"], base if base is not None else base_params(st), design, conds,
                    SimConfig(**st["sim"]), terms or ob["terms"], ob.get("constraints", {}),
-                   ob.get("penalty", 100.0), inputs=inputs)
+                   ob.get("penalty", 100.0), inputs=inputs,
+                   robust_k=float(ob.get("robust_k", 0.0)))
 
 
 def _opt_cfg(st):
