@@ -324,7 +324,7 @@ class Problem:
         self.data["ref"] = jnp.asarray(ref)
         self.baseline_metrics = base_m
 
-    def fresh_seeds(self, seed: int) -> "Problem":
+    def fresh_seeds(self, seed: int) -> Problem:
         """The same problem on road seeds drawn from ``seed`` (out-of-sample evaluation),
         with this problem's normalisation ``ref`` so that J values compare."""
         if seed == self.sim.seed:

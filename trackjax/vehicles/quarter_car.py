@@ -54,6 +54,7 @@ from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive
 from trackjax.hydraulics.smooth import softplus
 from trackjax.hydraulics.strut import ConsistentStrut, Seed003Strut
+from trackjax.hydraulics.valve import valve_strut_from
 from trackjax.presets import load_preset
 from trackjax.protocols import Model, Strut
 
@@ -225,7 +226,7 @@ class QuarterCar(Model):
         }
 
 
-STRUT_KINDS = ("model1", "model2", "consistent", "consistent3")
+STRUT_KINDS = ("model1", "model2", "consistent", "consistent3", "valve")
 
 
 def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **overrides):
@@ -233,10 +234,17 @@ def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **ove
 
     strut: "model1" / "model2" (seed 003 eqs. 12 / 14 as written), "consistent" (the
     physically consistent strut, two-chamber topology) or "consistent3" (with the
-    rod orifice A12, Model 2's topology). ``overrides`` replace vehicle fields
-    (body_mass, axle_mass, tire_stiffness, tire_damping) or strut fields by name.
+    rod orifice A12, Model 2's topology) or "valve" (the two-chamber consistent strut with
+    its orifice replaced by a nonparametric valve: trackjax.hydraulics.valve.ValveStrut,
+    ``valve_segments`` segments per direction (default 8), slopes the secants of the
+    orifice law). ``overrides`` replace vehicle fields (body_mass, axle_mass,
+    tire_stiffness, tire_damping) or strut fields by name.
     """
     check_choice("strut", strut, STRUT_KINDS)
+    overrides = dict(overrides)
+    segments = overrides.pop("valve_segments", 8)
+    if strut != "valve" and segments != 8:
+        raise ValueError(f"valve_segments = {segments!r} is only for strut = 'valve'")
     data = load_preset(name)
     veh = dict(data["vehicle"])
     st = dict(data["strut"])
@@ -265,4 +273,6 @@ def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **ove
         if unknown:
             raise ValueError(f"unknown strut fields {sorted(unknown)}; allowed: {sorted(allowed)}")
         s = ConsistentStrut(**cons, rod_orifice=(strut == "consistent3"))
+        if strut == "valve":
+            s = valve_strut_from(s, segments)
     return QuarterCarParams(strut=s, **veh)
