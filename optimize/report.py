@@ -18,6 +18,8 @@ def figures(res, outdir: Path) -> list[Path]:
     outdir.mkdir(parents=True, exist_ok=True)
     if res["kind"] == "d_sweep":
         return _fig_d_sweep(res, outdir)
+    if res["kind"] == "scaling":
+        return [fig_scaling(res, outdir / "scaling.png")]
     paths = []
     g = res["gradient"]
     fig = Figure(figsize=(13, 3.6))
@@ -49,7 +51,7 @@ def figures(res, outdir: Path) -> list[Path]:
     fig = Figure(figsize=(6.5, 4))
     ax = fig.subplots()
     for key, label in (("gradient", f"gradient ({g['method']})"), ("nelder_mead", "Nelder-Mead"),
-                       ("grid", "grid sweep")):
+                       ("cma_es", "CMA-ES"), ("random", "random search"), ("grid", "grid sweep")):
         r = res.get(key)
         if not r:
             continue
@@ -101,6 +103,10 @@ def figures(res, outdir: Path) -> list[Path]:
     paths.append(_save(fig, outdir / "final_vs_baseline.png"))
 
     sl = res["slices"]
+    if res.get("pareto"):
+        paths.append(fig_pareto(res, outdir / "pareto.png"))
+    if not sl:
+        return paths
     fig = Figure(figsize=(3.6 * len(sl), 3.3))
     ax = fig.subplots(1, len(sl), squeeze=False)
     for a, (name, s), v in zip(ax[0], sl.items(), res["variables"], strict=True):
@@ -158,6 +164,85 @@ def _fig_d_sweep(res, outdir):
     return [_save(fig, outdir / "d_sweep.png")]
 
 
+METHOD_LABELS = {"gradient": "gradient (L-BFGS)", "cma_es": "CMA-ES (cmaes, IPOP)",
+                 "nelder_mead": "Nelder-Mead", "random": "random search"}
+
+
+def fig_pareto(res, path) -> Path:
+    """The comfort-safety front of the weight sweep (1 = baseline on both axes)."""
+    pa = res["pareto"]
+    fig = Figure(figsize=(5.2, 4.2))
+    ax = fig.subplots()
+    pts = pa["points"]
+    ax.plot([p["comfort"] for p in pts], [p["safety"] for p in pts], "o-", label="optima")
+    for p in pts:
+        ax.annotate(f"w={p['weight']:g}", (p["comfort"], p["safety"]), fontsize=7)
+    ax.plot([1.0], [1.0], "ks", label="baseline")
+    ax.set_xlabel("comfort part (1 = baseline): " + ", ".join(pa["comfort"]))
+    ax.set_ylabel("safety part (1 = baseline): " + ", ".join(pa["safety"]))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_scaling(res, path) -> Path:
+    """Simulations to within 1 % of the best J vs d, one line per method; a method that
+    never came within 1 % is drawn at its budget with an upward triangle (a lower bound)."""
+    fig = Figure(figsize=(6.4, 4.4))
+    ax = fig.subplots()
+    dims = [r["d"] for r in res["rows"]]
+    for i, m in enumerate(METHOD_LABELS):
+        if m not in res["rows"][0]["methods"]:
+            continue
+        col = f"C{i}"
+        vals = [r["methods"][m]["sims_to_1pct"] for r in res["rows"]]
+        bud = [r["methods"][m]["budget_sims"] for r in res["rows"]]
+        ok = [(d, v) for d, v in zip(dims, vals, strict=True) if v is not None]
+        if ok:
+            ax.loglog(*zip(*ok, strict=True), "o-", color=col, label=METHOD_LABELS[m])
+        lb = [(d, b) for d, v, b in zip(dims, vals, bud, strict=True) if v is None]
+        if lb:
+            ax.loglog(*zip(*lb, strict=True), "^", color=col, ms=8, mfc="none",
+                      label=f"{METHOD_LABELS[m]}: > budget" if not ok else None)
+    ax.set_xlabel("number of design variables d")
+    ax.set_ylabel("forward-simulation equivalents to within 1 % of the best J")
+    ax.set_xticks(dims)
+    ax.set_xticklabels([str(d) for d in dims])
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.suptitle("dimension scaling (open triangles: never within 1 %, drawn at the budget)",
+                 fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def scaling_markdown(res) -> list[str]:
+    """The table of a ``scaling`` study: per d and method, simulations to within 1 %, final
+    and out-of-sample J, and the ratio to the gradient method."""
+    ms = [m for m in METHOD_LABELS if m in res["rows"][0]["methods"]]
+    lines = ["| d | J_best | grad cost | " + " | ".join(
+        f"{METHOD_LABELS[m]}: sims to 1 % / final J / out-of-sample J" for m in ms)
+        + " | " + " | ".join(f"ratio {METHOD_LABELS[m]}" for m in ms[1:]) + " |",
+        "|---" * (3 + 2 * len(ms) - 1) + "|"]
+    for r in res["rows"]:
+        cells = []
+        for m in ms:
+            x = r["methods"][m]
+            reach = (f"> {x['budget_sims']:.0f}" if x["sims_to_1pct"] is None
+                     else f"{x['sims_to_1pct']:.0f}")
+            oos = "invalid" if x["oos_J"] is None else f"{x['oos_J']:.4g}"
+            cells.append(f"{reach} / {x['best_J']:.4g} / {oos}")
+        rat = []
+        for m in ms[1:]:
+            q = r["ratio_vs_gradient"].get(m)
+            rat.append("n/a (gradient not within 1 %)" if q is None else
+                       (f">= {q['value']:.1f}" if q["lower_bound"] else f"{q['value']:.1f}"))
+        lines.append(f"| {r['d']} | {r['J_best']:.5g} | {r['grad_cost']['grad_cost']:.2f} | "
+                     + " | ".join(cells) + " | " + " | ".join(rat) + " |")
+    return lines
+
+
 def _save(fig, path):
     fig.savefig(path, dpi=100)
     return path
@@ -176,7 +261,13 @@ def markdown(res, figs) -> str:
     lines = [f"# {res['name']}: {res['title']}", "",
              f"Generated by `python -m optimize {res['study'].get('_file', res['name'])}` "
              f"({res['machine']}; wall time {res['wall_s']:.0f} s).", ""]
-    if res["kind"] == "d_sweep":
+    if res["kind"] == "scaling":
+        lines += scaling_markdown(res) + ["", "Simulations are forward-simulation equivalents "
+                                          "(a gradient evaluation counts its measured cost); "
+                                          "ratios are the baseline's simulations to within 1 % "
+                                          "over the gradient method's (>= : the baseline never "
+                                          "came within 1 %, its budget over the gradient's)."]
+    elif res["kind"] == "d_sweep":
         lines += ["| metric | speed [km/h] | sweep grid min [mm] | sweep vertex [mm] (95 % CI) | "
                   "gradient optimum [mm] | grid step [mm] | within one step | iterations | "
                   "sims gradient | sims grid | check vs sweep at 6 mm |", "|---" * 11 + "|"]
@@ -228,6 +319,39 @@ def markdown(res, figs) -> str:
             lines.append(f"| Nelder-Mead ({res['nelder_mead']['n_evals']} evals) | "
                          f"{res['nelder_mead']['best']['J']:.5g} | {_s(c['nelder_mead'])} | "
                          f"{_s(c['ratio_nelder_mead'], '{:.2f}')} |")
+        for key, label in (("cma_es", "CMA-ES"), ("random", "random search")):
+            r = res.get(key)
+            if r:
+                lo = c.get(f"ratio_{key}_lower")
+                ratio = (f">= {lo:.2f} (never within 1 %)" if lo is not None
+                         else _s(c.get(f"ratio_{key}"), "{:.2f}"))
+                lines.append(f"| {label} ({r['n_evals']} evals) | {_s(r['best']['J'], '{:.5g}')}"
+                             f" | {_s(c.get(key))} | {ratio} |")
+        oos = res.get("out_of_sample")
+        if oos:
+            lines += ["", "## Out of sample: the designs on fresh road seeds", "",
+                      f"Each design re-evaluated on road seeds drawn from seed {oos['seed']} "
+                      "(never optimised on), same normalisation; J = terms + exterior penalty.",
+                      "", "| design | J (optimisation seeds) | J (fresh seeds) | constraint / "
+                      "limit (fresh) |", "|---|---|---|---|"]
+            for k, v in oos["designs"].items():
+                if not v["valid"]:
+                    lines.append(f"| {k} | invalid | invalid | - |")
+                    continue
+                cr = ", ".join(f"{a} {b:.3f}" for a, b in v["constraint_ratio_out"].items())
+                lines.append(f"| {k} | {v['J_in']:.5g} | {v['J_out']:.5g} | {cr or '-'} |")
+        pa = res.get("pareto")
+        if pa:
+            lines += ["", "## Comfort-safety Pareto front (weight sweep)", "",
+                      f"comfort = {pa['comfort']}, safety = {pa['safety']}; each part "
+                      "normalised to 1 at the baseline design; J_w = w comfort + (1 - w) "
+                      "safety, constraints as in the study.", "",
+                      "| w | comfort | safety | constraint / limit | iterations | sims |",
+                      "|---|---|---|---|---|---|"]
+            for q in pa["points"]:
+                cr = ", ".join(f"{a} {b:.3f}" for a, b in q["constraint_ratio"].items())
+                lines.append(f"| {q['weight']:g} | {q['comfort']:.4f} | {q['safety']:.4f} | "
+                             f"{cr or '-'} | {q['iterations']} | {q['sims']:.0f} |")
         fd = res["fd_check"]
         lines += ["", "## Gradient vs central finite differences", "",
                   "| point | reverse mode dJ/du | central differences | rel. error |",

@@ -11,6 +11,8 @@ Kinds (``kind`` key):
   in the same run; the gradient optimum must lie within one grid step of the sweep minimum.
 * ``comfort_limit``: an ``optimise`` study followed by a speed scan of a comfort metric for
   the baseline and the optimum: the highest speed at which it stays <= ``limit``.
+* ``scaling``: simulations to within 1 % of the best design vs the number of design
+  variables, gradient vs CMA-ES, Nelder-Mead and random search (optimize/scaling.py).
 
 TOML layout: ``name``, ``title``, ``kind``, ``model`` ("quarter_car" | "inplane");
 ``[base]`` (preset, strut (quarter car), overrides = {parameter path: value} written with
@@ -44,11 +46,11 @@ from optimize.run import OptConfig, measure_grad_cost, optimise
 from trackjax import inplane_preset, quarter_car_preset, replace
 
 STUDY_DIR = Path(__file__).resolve().parent / "studies"
-KINDS = ("optimise", "d_sweep", "comfort_limit")
+KINDS = ("optimise", "d_sweep", "comfort_limit", "scaling")
 _KEYS = {"name", "title", "kind", "model", "base", "sim", "conditions", "variables",
          "objective", "optimiser", "baselines", "slices", "d_sweep", "comfort_limit",
-         "gradient_quality"}
-_BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides"},
+         "gradient_quality", "scaling", "out_of_sample", "pareto", "fd_check"}
+_BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides", "valve_segments"},
               "inplane": {"preset", "overrides"}}
 
 
@@ -56,6 +58,7 @@ _REQUIRED = {  # kind: tables / keys a study of that kind must have
     "optimise": ("name", "sim", "conditions", "variables", "objective"),
     "comfort_limit": ("name", "sim", "conditions", "variables", "objective", "comfort_limit"),
     "d_sweep": ("name", "sim", "d_sweep"),
+    "scaling": ("name", "sim", "conditions", "variables", "objective", "scaling"),
 }
 
 
@@ -113,7 +116,7 @@ def load_study(path) -> dict:
         raise ValueError(f"{p.name}: [objective] has no terms; allowed: terms = "
                          "{metric = weight, ...}")
     for key in ("sim", "base", "objective", "optimiser", "baselines", "slices", "d_sweep",
-                "comfort_limit"):
+                "comfort_limit", "scaling", "out_of_sample", "pareto", "fd_check"):
         if key in st and not isinstance(st[key], dict):
             raise ValueError(f"{p.name}: {key} must be a table [{key}]; got {st[key]!r}")
     for key in ("conditions", "variables"):
@@ -140,8 +143,9 @@ def base_params(st):
     ({parameter path: value}, trackjax.replace; a list becomes an array leaf)."""
     b = st.get("base", {})
     if st["model"] == "quarter_car":
+        extra = {"valve_segments": int(b["valve_segments"])} if "valve_segments" in b else {}
         base = quarter_car_preset(b.get("preset", "seed003_truck"),
-                                  strut=b.get("strut", "model2"))
+                                  strut=b.get("strut", "model2"), **extra)
     else:
         base = inplane_preset(b.get("preset", "han2017_vehicle"))
     overrides = {k: jnp.asarray(v, dtype=jnp.result_type(float)) if isinstance(v, list) else v
@@ -169,17 +173,22 @@ def machine() -> str:
 
 
 # ----------------------------------------------------------------------------- pieces
-def finite_difference_check(problem, u, h=1e-4) -> dict:
-    """dJ/du by reverse mode vs central differences (step h in u), forward evaluations."""
+def finite_difference_check(problem, u, h=1e-4, components=None) -> dict:
+    """dJ/du by reverse mode vs central differences (step h in u), forward evaluations;
+    components: check only this many, evenly spaced (None: all)."""
     _, g, _ = problem.value_and_grad(u)
-    fd = np.zeros_like(g)
-    for i in range(len(u)):
+    idx = np.arange(len(u)) if components is None or components >= len(u) else \
+        np.unique(np.linspace(0, len(u) - 1, int(components)).round().astype(int))
+    fd = np.zeros(len(idx))
+    for n, i in enumerate(idx):
         e = np.zeros_like(u)
         e[i] = h
-        fd[i] = (problem.value_aux(u + e)[0] - problem.value_aux(u - e)[0]) / (2 * h)
-    rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
-    return {"u": np.asarray(u).tolist(), "h": h, "grad": g.tolist(), "fd": fd.tolist(),
-            "rel_err": rel.tolist(), "max_rel_err": float(rel.max())}
+        fd[n] = (problem.value_aux(u + e)[0] - problem.value_aux(u - e)[0]) / (2 * h)
+    gi = g[idx]
+    rel = np.abs(gi - fd) / np.maximum(np.abs(fd), 1e-12)
+    return {"u": np.asarray(u).tolist(), "h": h, "components": idx.tolist(),
+            "grad": gi.tolist(), "fd": fd.tolist(), "rel_err": rel.tolist(),
+            "max_rel_err": float(rel.max())}
 
 
 def slices(problem, x_opt, n, progress=print) -> dict:
@@ -198,21 +207,25 @@ def slices(problem, x_opt, n, progress=print) -> dict:
     return out
 
 
-def comparison(problem, grad_res, grid_res, nm_res, tol=0.01) -> dict:
-    """Simulations needed to come within ``tol`` of the best objective found by any method."""
+def comparison(problem, grad_res, grid_res, nm_res, tol=0.01, others=None) -> dict:
+    """Simulations needed to come within ``tol`` of the best objective found by any method.
+
+    others: {name: result} of further gradient-free methods (CMA-ES, random search), each
+    with an ``evals`` trace; a method that never comes within ``tol`` gets None and its
+    ratio to the gradient method the lower bound budget / gradient (``ratio_<name>_lower``).
+    """
+    others = dict(others or {})
     cands = [grad_res["best"]["J"]]
     if grid_res:
         cands.append(grid_res["best"]["J"])
     if nm_res:
         cands.append(nm_res["best"]["J"])
+    cands += [r["best"]["J"] for r in others.values() if r["best"]["J"] is not None]
     j_best = min(cands)
     target = j_best + tol * abs(j_best)
     n = problem.sims_per_eval
-    first = [e for e in grad_res["evals"]]
-    n_first = len([h for h in grad_res["history"] if h["start"] == 0])
-    del n_first
     out = {"J_best": j_best, "target": target, "tol": tol,
-           "gradient_all_starts": gradient_free.sims_to_within(first, target, n)}
+           "gradient_all_starts": gradient_free.sims_to_within(grad_res["evals"], target, n)}
     # the first start alone (from the baseline design, as Nelder-Mead)
     k = _evals_of_first_start(grad_res)
     out["gradient_first_start"] = gradient_free.sims_to_within(grad_res["evals"][:k], target, n)
@@ -220,9 +233,14 @@ def comparison(problem, grad_res, grid_res, nm_res, tol=0.01) -> dict:
         if grid_res else None
     out["nelder_mead"] = gradient_free.sims_to_within(nm_res["evals"], target, n) \
         if nm_res else None
+    for name, r in others.items():
+        out[name] = gradient_free.sims_to_within(r["evals"], target, n)
     g = out["gradient_all_starts"]
-    for key in ("grid", "nelder_mead"):
+    spent = {"grid": grid_res, "nelder_mead": nm_res, **others}
+    for key, r in spent.items():
         out[f"ratio_{key}"] = (out[key] / g) if (g and out[key]) else None
+        out[f"ratio_{key}_lower"] = (r["sims_total"] / g) if (g and r and out[key] is None) \
+            else None
     return out
 
 
@@ -238,6 +256,82 @@ def _evals_of_first_start(res):
         spent += e["cost"] * res["sims_per_eval"]
         k += 1
     return k
+
+
+def out_of_sample(problem, designs: dict, seed: int, progress=print) -> dict:
+    """Each design of ``designs`` ({label: x}) re-evaluated on fresh road seeds drawn from
+    ``problem.sim.seed + seed`` (never optimised on), with the optimisation's
+    normalisation: {label: {"J_in", "J_out", "terms_out", "constraint_ratio_out", "valid"}}.
+    J is the merit (terms + exterior penalty); an invalid design gets null values."""
+    fresh = problem.fresh_seeds(problem.sim.seed + seed)
+    out: dict[str, Any] = {"seed": problem.sim.seed + seed, "designs": {}}
+    for label, x in designs.items():
+        u = problem.design.u_of_x(np.asarray(x, dtype=float))
+        _, a_in = problem.value_aux(u)
+        _, a_out = fresh.value_aux(u)
+        ok = bool(a_out["valid"]) and bool(a_in["valid"])
+        out["designs"][label] = {
+            "J_in": float(a_in["merit"]) if ok else None,
+            "J_out": float(a_out["merit"]) if ok else None,
+            "terms_out": float(a_out["terms"]) if ok else None,
+            "constraint_ratio_out": {k: float(a_out["constraint_ratio"][problem.names.index(k)])
+                                     for k in problem.constraints} if ok else None,
+            "valid": ok}
+    progress("out-of-sample (fresh road seeds): " + "; ".join(
+        f"{k}: J {v['J_in']:.4g} -> {v['J_out']:.4g}" if v["valid"] else f"{k}: invalid"
+        for k, v in out["designs"].items()))
+    return out
+
+
+def _variant(problem, terms, design):
+    """``problem`` with other objective terms / another start, on the same roads and with
+    the same normalisation (the original baseline's metrics)."""
+    return Problem(problem.model, problem.base, design, problem.conditions, problem.sim, terms,
+                   problem.constraints, problem.penalty, inputs=problem.inputs,
+                   robust_k=problem.robust_k, ref=np.asarray(problem.data["ref"]))
+
+
+def pareto_front(st, problem, progress=print) -> dict:
+    """Comfort-safety Pareto front by a sweep of the weight (``[pareto]``: comfort = {metric:
+    alpha}, safety = {metric: alpha}, weights = [w, ...]): for each w the objective
+    w * comfort + (1 - w) * safety (each normalised at the baseline, as every term) is
+    minimised by the study's optimiser, warm-started from the previous weight's optimum,
+    on the same roads and constraints; each optimum's comfort and safety parts are reported
+    (normalised: 1 = baseline)."""
+    pa = st["pareto"]
+    comfort, safety = dict(pa["comfort"]), dict(pa["safety"])
+    weights = [float(w) for w in pa["weights"]]
+    if not weights or any(not 0 < w < 1 for w in weights):
+        raise ValueError(f"pareto.weights = {weights}; allowed: values in (0, 1)")
+    cfg = dataclasses.replace(_opt_cfg(st), starts=1,
+                              max_iter=int(pa.get("max_iter", _opt_cfg(st).max_iter)))
+    points = []
+    x_start = problem.design.x0()
+    for w in weights:
+        terms = {k: w * a for k, a in comfort.items()}
+        for k, a in safety.items():
+            terms[k] = terms.get(k, 0.0) + (1 - w) * a
+        vs = tuple(dataclasses.replace(v, init=float(np.clip(xi, v.lo * (1 + 1e-9),
+                                                               v.hi * (1 - 1e-9))))
+                   for v, xi in zip(problem.design.variables, x_start, strict=True))
+        pb = _variant(problem, terms, Design(vs))
+        res = optimise(pb, cfg, progress=lambda m: None)
+        x = np.asarray(res["best"]["x"])
+        parts = {}
+        for label, group in (("comfort", comfort), ("safety", safety)):
+            pg = _variant(problem, group, problem.design)
+            _, aux = pg.value_aux(pg.design.u_of_x(x))
+            parts[label] = float(aux["terms"]) / sum(group.values())
+            parts[label + "_valid"] = bool(aux["valid"])
+        _, aux = problem.value_aux(problem.design.u_of_x(x))
+        points.append({"weight": w, "x": x.tolist(), **parts,
+                       "constraint_ratio": {k: float(aux["constraint_ratio"][
+                           problem.names.index(k)]) for k in problem.constraints},
+                       "sims": res["sims_total"], "iterations": len(res["history"])})
+        progress(f"pareto w = {w:g}: comfort {parts['comfort']:.4f}, safety "
+                 f"{parts['safety']:.4f} (1 = baseline), {len(res['history'])} iterations")
+        x_start = x
+    return {"comfort": comfort, "safety": safety, "weights": weights, "points": points}
 
 
 def gradient_quality(problem, seeds=(1, 2, 4, 8), progress=print) -> dict:
@@ -304,19 +398,34 @@ def run_optimise(st, out: Path, progress=print, resume=True, problem=None) -> di
     grid = gradient_free.grid_search(pb, int(bl["grid"]), progress) if bl.get("grid") else None
     nm = gradient_free.nelder_mead(pb, int(bl["nelder_mead"]), progress=progress) \
         if bl.get("nelder_mead") else None
+    others = {}
+    if bl.get("cma_es"):
+        others["cma_es"] = gradient_free.cma_es(pb, int(bl["cma_es"]), progress=progress)
+    if bl.get("random"):
+        others["random"] = gradient_free.random_search(pb, int(bl["random"]), progress=progress)
     u0 = design.u0()
     u_opt = np.asarray(res["best"]["u"])
     x_opt = np.asarray(res["best"]["x"])
     j0, aux0 = pb.value_aux(u0)
     j1, aux1 = pb.value_aux(u_opt)
-    comp = comparison(pb, res, grid, nm)
-    fd = {"baseline": finite_difference_check(pb, u0),
-          "optimum": finite_difference_check(pb, u_opt)}
+    comp = comparison(pb, res, grid, nm, others=others)
+    n_fd = st.get("fd_check", {}).get("components")
+    fd = {"baseline": finite_difference_check(pb, u0, components=n_fd),
+          "optimum": finite_difference_check(pb, u_opt, components=n_fd)}
     progress(f"gradient vs central differences: max rel. error {fd['baseline']['max_rel_err']:.2e}"
              f" (baseline), {fd['optimum']['max_rel_err']:.2e} (optimum)")
-    sl = slices(pb, x_opt, int(st.get("slices", {}).get("n", 7)), progress)
+    n_sl = int(st.get("slices", {}).get("n", 7))
+    sl = slices(pb, x_opt, n_sl, progress) if n_sl > 0 else {}
     gq = gradient_quality(pb, tuple(st["gradient_quality"]["seeds"]), progress) \
         if "gradient_quality" in st else None
+    bests = {"baseline": design.x0(), "gradient": x_opt}
+    bests |= {"grid": np.asarray(grid["best"]["x"])} if grid else {}
+    bests |= {"nelder_mead": np.asarray(nm["best"]["x"])} if nm else {}
+    bests |= {k: np.asarray(r["best"]["x"]) for k, r in others.items()
+              if r["best"]["x"] is not None}
+    oos = out_of_sample(pb, bests, int(st.get("out_of_sample", {}).get("seed", 1000)),
+                        progress)
+    par = pareto_front(st, pb, progress) if "pareto" in st else None
     result = {
         "name": st["name"], "title": st.get("title", ""), "kind": st["kind"],
         "study": {k: v for k, v in st.items() if not k.startswith("_")},
@@ -331,8 +440,9 @@ def run_optimise(st, out: Path, progress=print, resume=True, problem=None) -> di
         "optimum": {"x": x_opt.tolist(), "J": j1, "terms": float(aux1["terms"]),
                     "penalty": float(aux1["penalty"]),
                     "metrics": pb.describe_metrics(aux1["mbar"])},
-        "gradient": res, "grid": grid, "nelder_mead": nm, "comparison": comp,
-        "fd_check": fd, "slices": sl, "gradient_quality": gq,
+        "gradient": res, "grid": grid, "nelder_mead": nm, **others, "comparison": comp,
+        "fd_check": fd, "slices": sl, "gradient_quality": gq, "out_of_sample": oos,
+        "pareto": par,
         "wall_s": time.time() - t0, "machine": machine(),
     }
     return result
@@ -470,5 +580,9 @@ def run_study(st, out, progress=print, resume=True) -> dict:
         return run_optimise(st, out, progress, resume)
     if st["kind"] == "comfort_limit":
         return run_comfort_limit(st, out, progress, resume)
+    if st["kind"] == "scaling":
+        from optimize.scaling import run_scaling
+
+        return run_scaling(st, out, progress, resume)
     return run_d_sweep(st, out, progress, resume)
 

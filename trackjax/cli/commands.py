@@ -327,7 +327,13 @@ def run_optimize(args) -> int:
     res["study"]["_file"] = st["_file"]
     md = report.write(res, out)
     print(f"\n== {st['name']}: {st.get('title', '')}  ({time.time() - t0:.0f} s)")
-    if res["kind"] == "d_sweep":
+    if res["kind"] == "scaling":
+        for r in res["rows"]:
+            print(f"  d = {r['d']:3d}: sims to within 1 % of J_best = {r['J_best']:.5g}: "
+                  + ", ".join(f"{m} " + (f"> {x['budget_sims']:.0f}" if x["sims_to_1pct"] is None
+                                         else f"{x['sims_to_1pct']:.0f}")
+                              for m, x in r["methods"].items()))
+    elif res["kind"] == "d_sweep":
         for r in res["rows"]:
             print(f"  {r['metric']:6s} {r['speed_kmh']:4.0f} km/h: gradient d = "
                   f"{r['grad_d_mm']:.3f} mm, sweep minimum {r['grid_min_d_mm']:g} mm "
