@@ -240,7 +240,8 @@ def _compiled(design: Design, model: str, sim: SimConfig, names: tuple):
         safe_rho = jnp.maximum(rho, 1e-300)
         phr = (jnp.maximum(lam + 2.0 * rho * g, 0.0) ** 2 - lam ** 2) / (4.0 * safe_rho)
         pen = jnp.sum(w * jnp.where(cmask > 0, phr, 0.0))
-        ext = rho * jnp.sum(w * jnp.where(cmask > 0, jnp.maximum(g, 0.0), 0.0) ** 2)
+        ext = data["rho_merit"] * jnp.sum(w * jnp.where(cmask > 0, jnp.maximum(g, 0.0),
+                                                        0.0) ** 2)
         j = terms + pen
         gas = jnp.min(m[:, i_gas])
         valid = jnp.all(jnp.isfinite(m)) & (gas >= GAS_FRAC_MIN)
@@ -312,6 +313,7 @@ class Problem:
                      "cmask": jnp.asarray(cmask), "rho": jnp.asarray(self.penalty),
                      "ref": jnp.ones((len(self.conditions), len(self.names))),
                      "lam": jnp.zeros((len(self.conditions), len(self.names))),
+                     "rho_merit": jnp.asarray(self.penalty),
                      "robust_k": jnp.asarray(self.robust_k)}
         base_all = self.metrics(design.u0())  # (K, S, M)
         base_m = base_all.mean(axis=1)
@@ -334,14 +336,19 @@ class Problem:
                        self.constraints, self.penalty, robust_k=self.robust_k,
                        ref=np.asarray(self.data["ref"]))
 
-    def with_multipliers(self, lam) -> None:
-        """Set the augmented-Lagrangian multipliers lam (K, M) >= 0 (0: exterior penalty)."""
+    def with_multipliers(self, lam, rho=None) -> None:
+        """Set the augmented-Lagrangian multipliers lam (K, M) >= 0 (0: exterior penalty)
+        and, if given, its penalty rho > 0 (the merit keeps the problem's own ``penalty``)."""
         lam = np.asarray(lam, dtype=float)
         if lam.shape != (len(self.conditions), len(self.names)) or np.any(~np.isfinite(lam)) \
                 or np.any(lam < 0):
             raise ValueError(f"multipliers: shape {lam.shape}; allowed: finite >= 0 of shape "
                              f"{(len(self.conditions), len(self.names))}")
-        self.data["lam"] = jnp.asarray(lam)
+        self.data["lam"] = jnp.asarray(lam, dtype=jnp.result_type(self.data["lam"]))
+        if rho is not None:
+            if not (math.isfinite(float(rho)) and float(rho) > 0):
+                raise ValueError(f"rho = {rho!r}; allowed: finite > 0")
+            self.data["rho"] = jnp.asarray(float(rho), dtype=jnp.result_type(self.data["rho"]))
 
     @property
     def sims_per_eval(self) -> int:
@@ -417,9 +424,22 @@ class Problem:
         j, aux = _jit_values(self._value)(jnp.asarray(us), self.base, self.data)
         return np.asarray(j), jax.tree_util.tree_map(np.asarray, aux)
 
-    def values_and_grads(self, us):
-        """(J (P,), dJ/du (P, n), aux) of P designs in one vmapped value_and_grad call."""
-        (j, aux), g = _jit_vgs(self._value)(jnp.asarray(us), self.base, self.data)
+    def values_and_grads(self, us, lams=None, rhos=None):
+        """(J (P,), dJ/du (P, n), aux) of P designs in one vmapped value_and_grad call;
+        lams (P, K, M), rhos (P,): per-design augmented-Lagrangian multipliers and penalties
+        (both or neither; default: the problem's own, shared)."""
+        if (lams is None) != (rhos is None):
+            raise ValueError("values_and_grads: give both lams and rhos, or neither")
+        if lams is None:
+            (j, aux), g = _jit_vgs(self._value)(jnp.asarray(us), self.base, self.data)
+        else:
+            data = dict(self.data)
+            data["lam"] = jnp.asarray(np.asarray(lams, dtype=float),
+                                      dtype=jnp.result_type(self.data["lam"]))
+            data["rho"] = jnp.asarray(np.asarray(rhos, dtype=float),
+                                      dtype=jnp.result_type(self.data["rho"]))
+            fn = _jit_vgs_per_design(self._value, tuple(sorted(data)))
+            (j, aux), g = fn(jnp.asarray(us), self.base, data)
         return np.asarray(j), np.asarray(g), jax.tree_util.tree_map(np.asarray, aux)
 
     def describe_metrics(self, mbar) -> dict:
@@ -442,6 +462,12 @@ def _jit_vg(value):
 @functools.lru_cache(maxsize=16)
 def _jit_values(value):
     return jax.jit(jax.vmap(value, in_axes=(0, None, None)))
+
+
+@functools.lru_cache(maxsize=16)
+def _jit_vgs_per_design(value, keys):
+    axes = {k: (0 if k in ("lam", "rho") else None) for k in keys}
+    return jax.jit(jax.vmap(jax.value_and_grad(value, has_aux=True), in_axes=(0, None, axes)))
 
 
 @functools.lru_cache(maxsize=16)

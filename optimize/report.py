@@ -27,7 +27,8 @@ def figures(res, outdir: Path) -> list[Path]:
     for s in sorted({h["start"] for h in g["history"]}):
         hs = [h for h in g["history"] if h["start"] == s]
         it = [h["it"] for h in hs]
-        ax[0].semilogy(it, [h["J"] for h in hs], "o-", ms=3, label=f"start {s}")
+        ax[0].semilogy(it, [h.get("merit", h["J"]) for h in hs], "o-", ms=3,
+                       label=f"start {s}")
         ax[2].semilogy(it, [max(h["grad_norm"], 1e-16) for h in hs], "o-", ms=3)
         if res["constraints"]:
             names = res["metric_names"]
@@ -35,7 +36,7 @@ def figures(res, outdir: Path) -> list[Path]:
                 ax[1].plot(it, [h["constraints"][names.index(k)] for h in hs], "o-", ms=3,
                            label=f"{k} (start {s})")
     ax[1].axhline(1.0, color="k", ls="--", lw=0.8)
-    ax[0].set_ylabel("objective J")
+    ax[0].set_ylabel("objective J (merit: terms + exterior penalty)")
     ax[1].set_ylabel("constraint / limit (worst condition)")
     ax[2].set_ylabel("|dJ/du|")
     for a in ax:

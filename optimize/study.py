@@ -51,7 +51,7 @@ _KEYS = {"name", "title", "kind", "model", "base", "sim", "conditions", "variabl
          "objective", "optimiser", "baselines", "slices", "d_sweep", "comfort_limit",
          "gradient_quality", "scaling", "out_of_sample", "pareto", "fd_check"}
 _BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides", "valve_segments"},
-              "inplane": {"preset", "overrides"}}
+              "inplane": {"preset", "overrides", "valve"}}
 
 
 _REQUIRED = {  # kind: tables / keys a study of that kind must have
@@ -140,7 +140,12 @@ def reduce_study(st: dict, factor: str) -> dict:
 
 def base_params(st):
     """The study's base parameter pytree: ``[base]`` preset, then its ``overrides``
-    ({parameter path: value}, trackjax.replace; a list becomes an array leaf)."""
+    ({parameter path: value}, trackjax.replace; a list becomes an array leaf), then (in-plane
+    only) ``valve = {segments, q_min, q_max, c_init}`` (optional ``c_reb``, ``stations``,
+    ``width``): a series valve on the HPS unit (trackjax.hydraulics.strut.with_valve: knots
+    geometric on [q_min, q_max] m^3/s, slopes c_init Pa s/m^3, one law per station when
+    the overrides made the unit per-station), so that "suspension.unit.valve.c_comp[i][j]"
+    is a design path."""
     b = st.get("base", {})
     if st["model"] == "quarter_car":
         extra = {"valve_segments": int(b["valve_segments"])} if "valve_segments" in b else {}
@@ -150,7 +155,17 @@ def base_params(st):
         base = inplane_preset(b.get("preset", "han2017_vehicle"))
     overrides = {k: jnp.asarray(v, dtype=jnp.result_type(float)) if isinstance(v, list) else v
                  for k, v in b.get("overrides", {}).items()}
-    return replace(base, overrides) if overrides else base
+    base = replace(base, overrides) if overrides else base
+    if "valve" in b:
+        from trackjax.hydraulics.strut import with_valve
+
+        v = b["valve"]
+        need, extra = {"segments", "q_min", "q_max", "c_init"}, {"c_reb", "stations", "width"}
+        if not isinstance(v, dict) or not need <= set(v) or set(v) - need - extra:
+            raise ValueError(f"[base] valve = {v!r}; allowed: a table with keys "
+                             f"{sorted(need)} (required) and {sorted(extra)} (optional)")
+        base = replace(base, {"suspension.unit": with_valve(base.suspension.unit, **v)})
+    return base
 
 
 def build_problem(st, conditions=None, terms=None, variables=None, base=None, inputs=None):
@@ -226,9 +241,13 @@ def comparison(problem, grad_res, grid_res, nm_res, tol=0.01, others=None) -> di
     n = problem.sims_per_eval
     out = {"J_best": j_best, "target": target, "tol": tol,
            "gradient_all_starts": gradient_free.sims_to_within(grad_res["evals"], target, n)}
-    # the first start alone (from the baseline design, as Nelder-Mead)
-    k = _evals_of_first_start(grad_res)
-    out["gradient_first_start"] = gradient_free.sims_to_within(grad_res["evals"][:k], target, n)
+    # the first start alone (from the baseline design, as Nelder-Mead); a batched run tags
+    # every evaluation with its start, a sequential one runs start 0 first
+    if any("start" in e for e in grad_res["evals"]):
+        first = [e for e in grad_res["evals"] if e.get("start") == 0]
+    else:
+        first = grad_res["evals"][:_evals_of_first_start(grad_res)]
+    out["gradient_first_start"] = gradient_free.sims_to_within(first, target, n)
     out["grid"] = gradient_free.sims_to_within(grid_res["evals"], target, n, whole=True) \
         if grid_res else None
     out["nelder_mead"] = gradient_free.sims_to_within(nm_res["evals"], target, n) \
