@@ -132,9 +132,20 @@ def reduce_study(st: dict, factor: str) -> dict:
     st = {k: (dict(v) if isinstance(v, dict) else v) for k, v in st.items()}
     st["sim"] = st["sim"] | {"n_seeds": 2, "duration": 2.0, "settle": 0.5}
     st["optimiser"] = st.get("optimiser", {}) | {"max_iter": 3, "starts": 1}
-    st["baselines"] = {"grid": 2, "nelder_mead": 8}
-    st["slices"] = {"n": 3}
+    n_vars = len(st.get("variables", []))
+    bl = st.get("baselines", {"grid": 2, "nelder_mead": 8})
+    # a 2-point grid only where it stays small (2^d points); every other baseline 8 evals
+    st["baselines"] = {k: (2 if k == "grid" else 8) for k, v in bl.items()
+                       if v and (k != "grid" or 2 ** n_vars <= 64)}
+    st["slices"] = {"n": 3 if st.get("slices", {}).get("n", 7) and n_vars <= 8 else 0}
     st.pop("gradient_quality", None)
+    if "pareto" in st:
+        st["pareto"] = st["pareto"] | {"weights": list(st["pareto"]["weights"])[:2],
+                                       "max_iter": 2}
+    if "fd_check" in st or n_vars > 8:
+        st["fd_check"] = {"components": 2}
+    if "scaling" in st:
+        st["scaling"] = st["scaling"] | {"dims": [4], "budget_per_dim": 1, "budget_min": 8}
     return st
 
 

@@ -56,6 +56,7 @@ in compression). A vehicle applies +F to the body and -F to the axle / arm.
      F = F_s + F_c + F_f                                                   (eq. 9)
      F_s = (p - p_atm) A_s,  p = p0 (V0/V)^n,  V = V0 - A_s s             (eqs. 3, 17)
      F_c = dp_tube(Q) A_s,   Q = A_s s'                               (eqs. 7, 13-16)
+     (+ dp_valve(Q) with the optional series valve ``HPSUnit.valve``, class doc)
      F_f = seal friction (eqs. 10-12, smooth form)
      plus end stops at s = 0 and s = stroke_max (the relief valves stay closed, as in
      the paper's studies).
@@ -68,6 +69,7 @@ in compression). A vehicle applies +F to the body and -F to the axle / arm.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -82,10 +84,11 @@ from trackjax.hydraulics.realgas import bwr_density, bwr_pressure, real_gas_temp
 from trackjax.hydraulics.restriction import inertance, orifice_dp, tube_area, tube_dp
 from trackjax.hydraulics.smooth import safe_pow, softplus
 from trackjax.hydraulics.stops import end_stop_force
+from trackjax.hydraulics.valve import KnotLaw, geometric_knots
 from trackjax.solvers import newton_implicit_elementwise
 
 __all__ = ["Seed003Strut", "ConsistentStrut", "HPSUnit", "HPSState", "GAS_MODELS",
-           "PAPER_AS_WRITTEN", "check_polytropic_exponent"]
+           "PAPER_AS_WRITTEN", "check_polytropic_exponent", "with_valve", "unit_stations"]
 
 
 def check_polytropic_exponent(n):
@@ -370,6 +373,22 @@ class HPSUnit:
     the thermal gas the unit at rest is isothermal at T_w (p_g = p0 V0 T_w/(V_g T0)), not
     polytropic from the charge.
 
+    Series valve (``valve``, optional; None: no valve, the unit exactly as above). A
+    nonparametric pressure-flow law in series with the damping tube, between the cylinder
+    and the accumulator: a trackjax.hydraulics.valve.KnotLaw in the tube flow Q [m^3/s]
+    (positive toward the accumulator, i.e. in compression), slopes in Pa s/m^3 (k segments
+    per direction, static knots in m^3/s; monotone, dp_valve(0) = 0). Its drop adds to the
+    tube loss wherever the loss enters (``tube_dp``: form (a), Q = A_s s', and the oil
+    column of (b))::
+
+      dp_tube(Q)  ->  dp_tube(Q) + dp_valve(Q),
+      dp_valve(Q) = sum_j c_j [h_j(Q) - h_j(0)] - sum_j r_j [h_j(-Q) - h_j(0)]  (valve.py)
+
+    e.g. form (a): F_c = (dp_tube(A_s s') + dp_valve(A_s s')) A_s. The law is passive
+    (dp_valve Q >= 0), so the energy balance below holds with dp_tube + dp_valve as the
+    loss. Per-station units ((N,) fields) carry slopes (N, k) (one law per station);
+    ``with_valve`` builds one with geometric knots on a flow range.
+
     Energy (tests/test_hps_dynamics.py): F s' = d/dt[E_gas + E_oil + I Q^2/2] + dp_tube Q
     + heat to the wall - (F_f + F_stop) s', E_oil = int (p_c - p_atm) d(dV), E_gas = U +
     p_atm V_g (polytropic: U = p V/(n - 1); ideal thermal: m c_v T, heat m c_v (T - T_w)/tau).
@@ -412,6 +431,8 @@ class HPSUnit:
       gas_gamma: gamma = c_p/c_v of the ideal gas [-] (1.4, N2), "thermal" only
       wall_temperature: T_w [K] (293.15); charge_temperature: T0 of the charge (p0, V0)
         [K] (293.15, = T_w: charged and at rest at the same temperature)
+      valve: optional series valve, a KnotLaw in Q with slopes [Pa s/m^3], (k,) or
+        (N, k) for per-station units (None: no valve)
       oil_column, cavitation: static flags (True, True); gas_model: static, one of
         GAS_MODELS ("thermal"). PAPER_AS_WRITTEN = {oil_column: False, cavitation: False,
         gas_model: "polytropic"}: seed 001 as printed.
@@ -447,6 +468,7 @@ class HPSUnit:
     gas_gamma: float = 1.4
     wall_temperature: float = 293.15
     charge_temperature: float = 293.15
+    valve: KnotLaw | None = None
     oil_column: bool = static_field(default=True)
     cavitation: bool = static_field(default=True)
     gas_model: str = static_field(default="thermal")
@@ -487,7 +509,23 @@ class HPSUnit:
                 f"(0, {np.array2string(vmax, precision=4)}) m (v0/area); the bump stop must "
                 "engage before V reaches 0"
             )
+        if self.valve is not None:
+            self._validate_valve()
         return self
+
+    def _validate_valve(self):
+        if not isinstance(self.valve, KnotLaw):
+            raise ValueError(f"unit.valve = {type(self.valve).__name__}; allowed: None or a "
+                             "trackjax.hydraulics.valve.KnotLaw (pressure-flow law)")
+        n = unit_stations(self)  # 0: scalar fields, any number of per-station laws
+        k = self.valve.segments
+        for name in ("c_comp", "c_reb"):
+            lead = np.shape(getattr(self.valve, name))[:-1]
+            if len(lead) > 1 or (n and lead not in ((), (n,))):
+                raise ValueError(
+                    f"unit.valve.{name}: shape {np.shape(getattr(self.valve, name))}; allowed: "
+                    f"({k},) or ({n if n else 'N'}, {k}) (one law per station"
+                    + (f", the unit's {n} stations)" if n else ")"))
 
     def linearisation_strokes(self) -> dict:
         """Strokes 2 smoothing widths past the bump stop (stroke_max) and the rebound
@@ -503,9 +541,14 @@ class HPSUnit:
         return (self.gas_pressure(stroke) - self.p_atm) * self.area
 
     def tube_dp(self, flow):
-        """Loss along the damping tube [Pa] for the flow [m^3/s] (eqs. 13-16)."""
-        return tube_dp(flow, self.tube_diameter, self.tube_length, self.rho, self.nu,
-                       self.re_crit, self.re_width)
+        """Loss between cylinder and accumulator [Pa] for the tube flow [m^3/s]: the
+        damping tube (eqs. 13-16) plus the series valve's drop when ``valve`` is set
+        (class doc, "Series valve")."""
+        dp = tube_dp(flow, self.tube_diameter, self.tube_length, self.rho, self.nu,
+                     self.re_crit, self.re_width)
+        if self.valve is None:
+            return dp
+        return dp + self.valve(flow)
 
     def damping_force(self, velocity):
         return self.tube_dp(self.area * velocity) * self.area
@@ -645,3 +688,56 @@ class HPSUnit:
         return self.evaluate(self.rest_state(stroke), stroke, jnp.zeros_like(stroke))[2]
 
 
+def unit_stations(unit) -> int:
+    """Number of stations N of a per-station unit (its (N,) array fields), 0 when every
+    field is a scalar; ValueError when the fields disagree."""
+    sizes = set()
+    for name in type(unit).__pytree_data_fields__:  # the array fields (params_dataclass)
+        if name == "valve":
+            continue
+        shape = np.shape(getattr(unit, name))
+        if len(shape) > 1:
+            raise ValueError(f"unit.{name}: shape {shape}; allowed: a scalar or (N,)")
+        if shape:
+            sizes.add(shape[0])
+    if len(sizes) > 1:
+        raise ValueError(f"unit: per-station fields of different lengths {sorted(sizes)}; "
+                         "allowed: one length N (the road-wheel stations)")
+    return sizes.pop() if sizes else 0
+
+
+def with_valve(unit, segments: int, q_min: float, q_max: float, c_init, stations=None,
+               width: float = 0.1, c_reb=None):
+    """A copy of the HPS unit ``unit`` with a series valve (class doc, "Series valve").
+
+    segments: k segments per direction; q_min, q_max [m^3/s]: the k - 1 knots are
+    geometric on [q_min, q_max] (valve.geometric_knots: one knot q_min for k = 2);
+    c_init: the slopes [Pa s/m^3], a scalar or (k,) (the same for every station), or
+    (N, k); c_reb: the rebound slopes (default c_init); stations: N, the number of
+    per-station laws (default: the unit's own, ``unit_stations``; 0 or None with scalar
+    fields: one law, slopes (k,)); width: the KnotLaw smoothing width (fraction of a
+    segment). The slopes are broadcast to (N, k) when N > 0, so that every station's
+    law is its own design variable ("suspension.unit.valve.c_comp[i][j]").
+    """
+    if not isinstance(unit, HPSUnit):
+        raise ValueError(f"with_valve: unit is a {type(unit).__name__}; allowed: HPSUnit")
+    knots = geometric_knots(segments, q_min, q_max)
+    n = unit_stations(unit) if stations is None else int(stations)
+    if n < 0:
+        raise ValueError(f"with_valve: stations = {stations!r}; allowed: integer >= 0")
+    k = int(segments)
+    shape = (n, k) if n else (k,)
+
+    def slopes(name, c):
+        c = np.asarray(c, dtype=float)
+        try:
+            c = np.broadcast_to(c, shape)
+        except ValueError:
+            raise ValueError(f"with_valve: {name} shape {c.shape}; allowed: a scalar, ({k},)"
+                             + (f" or ({n}, {k})" if n else "")) from None
+        return jnp.asarray(c, dtype=jnp.result_type(float))
+
+    law = KnotLaw(c_comp=slopes("c_init", c_init),
+                  c_reb=slopes("c_reb", c_init if c_reb is None else c_reb),
+                  knots=knots, width=width, v_ref=float(q_max))
+    return dataclasses.replace(unit, valve=law)

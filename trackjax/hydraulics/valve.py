@@ -21,8 +21,23 @@ segment (``width`` v_ref when k = 1). Properties (tests/test_valve.py):
   segment share its width, so dF/dv > 0 everywhere (a passive damper);
 * C-infinity in v and linear in the slopes, so dF/dc is exact and the design gradient
   is finite; F(0) = 0;
-* away from the knots (|v - knot| >> w) the slope equals the segment's c_j; the smoothing
-  error against the exact piecewise-linear law is at most ln 2 max(w) max|dc| per knot.
+* away from the knots (|v - knot| >> w) the slope equals the segment's c_j. Smoothing
+  error against the exact piecewise-linear law F_exact: with L(x) = softplus(x) -
+  max(x, 0) = log(1 + e^-|x|) in (0, ln 2], h_j(v) = clip(v - a_j, 0, b_j - a_j) +
+  w_j [L((v - a_j)/w_j) - L((v - b_j)/w_j)] (last segment: w_j L((v - a_j)/w_j)), so
+
+      F(v) - F_exact(v) = sum_j (r_j - c_j) h_j(0) + sum_j c_j e_j(v) - sum_j r_j e_j(-v),
+
+  e_j(v) = h_j(v) - clip(v - a_j, 0, b_j - a_j), |e_j| <= w_j max L over the segment's
+  ends, 0 <= h_j(0) <= w_j ln 2 (h_0(0) ~ w_0 ln 2: the kink at v = 0). Away from the
+  knots, |v| > m w and ||v| - v_i| > m w for every knot v_i (w = max_j w_j), L <= e^-m and
+
+      |F(v) - F_exact(v)| <= ln 2 sum_j w_j |c_j - r_j| + e^-m sum_j w_j (c_j + r_j):
+
+  a constant offset where compression and rebound slopes differ (zero for a symmetric
+  law), plus exponentially small terms (tests/test_valve.py checks it at m = 10, and that
+  the offset is attained for k = 1). Everywhere, |F - F_exact| <= ln 2 sum_j w_j
+  (|c_j - r_j| + c_j + r_j).
 
 The slopes are the design variables of the nonparametric valve studies: a damping
 coefficient per segment is the well-conditioned parametrisation (equal relative steps
