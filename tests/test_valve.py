@@ -4,7 +4,6 @@ validation) and the quarter car with a ValveStrut (static stroke, a class-D run,
 one-segment limit, and an independent solve_ivp check of a bump run)."""
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
@@ -91,12 +90,15 @@ def test_matches_piecewise_linear_law_away_from_knots(k, symmetric):
         edges = np.array([0.0, *law.knots])
         away = np.all(np.abs(np.abs(v)[:, None] - edges[None, :]) > m * w.max(), axis=1)
         assert away.sum() > 1000
-        err = np.abs(np.asarray(law(jnp.asarray(v))) - law.exact(v))[away]
-        bound = (math.log(2) * np.sum(w * np.abs(c - r)) + math.exp(-m) * np.sum(w * (c + r)))
-        assert err.max() <= bound * (1 + 1e-9) + 1e-9 * np.abs(law.exact(v)).max()
+        err = (np.asarray(law(jnp.asarray(v))) - law.exact(v))[away]
+        # away from the knots: exactly the constant offset (r_0 - c_0) w_0 / 4 (module doc)
+        offset = (r[0] - c[0]) * w[0] / 4
+        np.testing.assert_allclose(err, offset, rtol=0,
+                                   atol=1e-9 * np.abs(law.exact(v)).max() + 1e-12)
         # everywhere (near the knots too)
         err_all = np.abs(np.asarray(law(jnp.asarray(v))) - law.exact(v))
-        assert err_all.max() <= math.log(2) * np.sum(w * (np.abs(c - r) + c + r)) * (1 + 1e-9)
+        bound = abs(r[0] - c[0]) * w[0] / 4 + np.sum(w * (c + r)) / 2
+        assert err_all.max() <= bound * (1 + 1e-9)
         # the slope away from the knots is the segment's own
         v_in = np.array([0.5 * (a + b) for a, b in zip(edges, [*edges[1:], 2 * V_MAX],
                                                          strict=True)])
@@ -108,12 +110,12 @@ def test_matches_piecewise_linear_law_away_from_knots(k, symmetric):
 
 
 def test_offset_bound_is_attained_for_one_segment():
-    """k = 1: F - F_exact = (r - c) w ln 2 far from 0 (the kink at v = 0), so the bound of
-    the module doc is sharp and does not hide a larger error."""
+    """k = 1: F - F_exact = (r - c) w / 4 beyond the rounding of the kink at v = 0 (module
+    doc): the offset is exact and does not hide a larger error."""
     law = KnotLaw(c_comp=jnp.array([2.0e3]), c_reb=jnp.array([5.0e3]), width=0.1, v_ref=1.0)
     v = np.array([-3.0, -2.0, 2.0, 3.0])
     err = np.asarray(law(jnp.asarray(v))) - law.exact(v)
-    np.testing.assert_allclose(err, (5.0e3 - 2.0e3) * 0.1 * math.log(2), rtol=1e-6)
+    np.testing.assert_allclose(err, (5.0e3 - 2.0e3) * 0.1 / 4, rtol=1e-9)
 
 
 @pytest.mark.parametrize("k", (2, 8))
@@ -244,12 +246,12 @@ def test_one_segment_valve_is_a_linear_damper(valve_car, c, r):
     for v in (-1.3, -0.4, -0.05, 0.0, 0.02, 0.3, 1.1):
         f = float(st.force(s, v))
         lin = gas + (c if v > 0 else r) * v
-        if c == r:  # symmetric: c (w softplus(v/w) - w softplus(-v/w)) = c v exactly
+        if c == r:  # symmetric: c (w q(v/w) - w q(-v/w)) = c v exactly
             assert f == pytest.approx(gas + c * v, rel=1e-12, abs=1e-9)
-        else:  # within the smoothing: |F - F_exact| <= (r - c) w ln 2 (module doc)
-            assert abs(f - lin) <= (r - c) * w * math.log(2) * (1 + 1e-9) + 1e-9
-            if abs(v) > 10 * w:  # the offset is attained away from the kink
-                assert abs(f - lin) == pytest.approx((r - c) * w * math.log(2), rel=1e-3)
+        else:  # within the rounding: |F - F_exact| <= (r - c) w / 4 (module doc)
+            assert abs(f - lin) <= (r - c) * w / 4 * (1 + 1e-9) + 1e-9
+            if abs(v) >= w:  # the offset is exact beyond the rounding of the kink
+                assert f - lin == pytest.approx((r - c) * w / 4, rel=1e-9)
 
 
 def _bump_fn(height=0.04, t0=0.1, length=0.15):

@@ -366,9 +366,12 @@ def _print_optimum(res) -> None:
     def n(v):
         return "not reached" if v is None else f"{v:.0f}"
 
+    others = "".join(f", {label} {n(c[key])}" for key, label in (("cma_es", "CMA-ES"),
+                                                                  ("random", "random search"))
+                     if key in c)
     print(f"  simulations to within 1 % of the best J found ({c['J_best']:.5g}): gradient "
           f"{n(c['gradient_all_starts'])}, grid {n(c['grid'])}, Nelder-Mead "
-          f"{n(c['nelder_mead'])} (forward-simulation equivalents; a gradient "
+          f"{n(c['nelder_mead'])}{others} (forward-simulation equivalents; a gradient "
           f"evaluation = {res['grad_cost']['grad_cost']:.2f} forward)")
     if "comfort_limit" in res:
         cl = res["comfort_limit"]

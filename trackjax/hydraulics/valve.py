@@ -9,35 +9,31 @@ and those slopes; the smooth law replaces the length of [0, v] inside segment j 
 smooth clamp with width w_j:
 
     F(v) = sum_j c_j [h_j(v) - h_j(0)] - sum_j r_j [h_j(-v) - h_j(0)],
-    h_j(v) = w_j softplus((v - a_j) / w_j) - w_j softplus((v - b_j) / w_j)   (finite segment)
-    h_j(v) = w_j softplus((v - a_j) / w_j)                                    (last segment)
+    h_j(v) = w_j q((v - a_j) / w_j) - w_j q((v - b_j) / w_j)   (finite segment)
+    h_j(v) = w_j q((v - a_j) / w_j)                             (last segment)
 
-with softplus(x) = log(1 + e^x), [a_j, b_j] = [v_j, v_{j+1}] and the width
+with [a_j, b_j] = [v_j, v_{j+1}] and q the C1 piecewise-quadratic ramp
+
+    q(x) = 0 (x <= -1),  (x + 1)^2 / 4 (|x| < 1),  x (x >= 1),
+
+(max(0, x) with its kink rounded over |x| < 1; q' = clip((x + 1)/2, 0, 1)), and the width
 w_j = ``width`` (b_j - a_j) for a finite segment, w = ``width`` v_{k-1} for the last
-segment (``width`` v_ref when k = 1). Properties (tests/test_valve.py):
+segment (``width`` v_ref when k = 1). No transcendental function is evaluated: the law
+costs a few multiply-adds per segment (a softplus form cost 8x the quarter car's whole
+vector field at k = 23). Properties (tests/test_valve.py):
 
-* monotone for any positive slopes: dF/dv = sum_j c_j [s((v-a_j)/w_j) - s((v-b_j)/w_j)] +
-  (rebound alike), s the logistic function; every bracket is >= 0 because both terms of a
-  segment share its width, so dF/dv > 0 everywhere (a passive damper);
-* C-infinity in v and linear in the slopes, so dF/dc is exact and the design gradient
-  is finite; F(0) = 0;
-* away from the knots (|v - knot| >> w) the slope equals the segment's c_j. Smoothing
-  error against the exact piecewise-linear law F_exact: with L(x) = softplus(x) -
-  max(x, 0) = log(1 + e^-|x|) in (0, ln 2], h_j(v) = clip(v - a_j, 0, b_j - a_j) +
-  w_j [L((v - a_j)/w_j) - L((v - b_j)/w_j)] (last segment: w_j L((v - a_j)/w_j)), so
-
-      F(v) - F_exact(v) = sum_j (r_j - c_j) h_j(0) + sum_j c_j e_j(v) - sum_j r_j e_j(-v),
-
-  e_j(v) = h_j(v) - clip(v - a_j, 0, b_j - a_j), |e_j| <= w_j max L over the segment's
-  ends, 0 <= h_j(0) <= w_j ln 2 (h_0(0) ~ w_0 ln 2: the kink at v = 0). Away from the
-  knots, |v| > m w and ||v| - v_i| > m w for every knot v_i (w = max_j w_j), L <= e^-m and
-
-      |F(v) - F_exact(v)| <= ln 2 sum_j w_j |c_j - r_j| + e^-m sum_j w_j (c_j + r_j):
-
-  a constant offset where compression and rebound slopes differ (zero for a symmetric
-  law), plus exponentially small terms (tests/test_valve.py checks it at m = 10, and that
-  the offset is attained for k = 1). Everywhere, |F - F_exact| <= ln 2 sum_j w_j
-  (|c_j - r_j| + c_j + r_j).
+* monotone for any positive slopes: dF/dv = sum_j c_j [q'((v-a_j)/w_j) - q'((v-b_j)/w_j)]
+  + (rebound alike); every bracket is >= 0 (q' is non-decreasing and both terms of a
+  segment share its width), and away from the knots the bracket of the segment holding v
+  is 1, so dF/dv > 0 everywhere (a passive damper) and equals the segment's slope there;
+* C1 in v (the second derivative jumps at |v - knot| = w), linear in the slopes, so dF/dc
+  is exact and the design gradient is finite; F(0) = 0;
+* exact away from the knots: where |v| >= w_0 and ||v| - v_i| >= w_i for every knot, q is
+  max(0, x) on every argument and F(v) - F_exact(v) = (r_0 - c_0) w_0 / 4, the constant
+  offset of rounding the kink at v = 0 while keeping F(0) = 0 (zero for c_0 = r_0). Near
+  a knot each adjacent segment's rounded end adds at most w_j c_j / 4 (0 <= q(x) -
+  max(0, x) <= 1/4), so everywhere |F - F_exact| <= |r_0 - c_0| w_0 / 4 +
+  sum_j w_j (c_j + r_j) / 2.
 
 The slopes are the design variables of the nonparametric valve studies: a damping
 coefficient per segment is the well-conditioned parametrisation (equal relative steps
@@ -101,26 +97,43 @@ def _segments(knots, width, v_ref):
     return a, b, w
 
 
-def _softplus(x: float) -> float:
-    return max(x, 0.0) + math.log1p(math.exp(-abs(x)))
+def _ramp(x):
+    """q(x) of the module doc: max(0, x) with its kink rounded over |x| < 1 (C1)."""
+    y = jnp.clip(x, -1.0, 1.0)
+    return 0.25 * (y + 1.0) ** 2 + jnp.maximum(x - 1.0, 0.0)
+
+
+def _ramp0(x: float) -> float:
+    """q(x) for a Python float."""
+    y = min(max(x, -1.0), 1.0)
+    return 0.25 * (y + 1.0) ** 2 + max(x - 1.0, 0.0)
 
 
 def _direction(v, c, knots, width, v_ref):
-    """sum_j c_j [h_j(v) - h_j(0)] over the segments of one direction; v (...,), c (..., k)."""
+    """sum_j c_j [h_j(v) - h_j(0)] over the segments of one direction; v (...,), c (..., k).
+    The segments are a static (k,) axis: one fused elementwise expression."""
     a, b, w = _segments(knots, width, v_ref)
-    total = jnp.zeros_like(v)
-    for j in range(len(a)):
-        def h(x, j=j):
-            out = w[j] * jnp.logaddexp(0.0, (x - a[j]) / w[j])
-            if b[j] is not None:
-                out = out - w[j] * jnp.logaddexp(0.0, (x - b[j]) / w[j])
-            return out
+    k = len(a)
+    lo = np.asarray(a, dtype=float)
+    hi = np.asarray([a[j] + 1.0 if b[j] is None else b[j] for j in range(k)], dtype=float)
+    wd = np.asarray(w, dtype=float)
+    finite = np.asarray([0.0 if b[j] is None else 1.0 for j in range(k)])
+    h0 = np.asarray([wd[j] * (_ramp0(-lo[j] / wd[j]) - finite[j] * _ramp0(-hi[j] / wd[j]))
+                     for j in range(k)])
+    x = jnp.asarray(v)[..., None]
+    c = jnp.asarray(c)
+    nd = max(x.ndim, c.ndim)  # explicit broadcasting (the tests run rank promotion "raise")
+    x = _lead(x, nd)
+    c = _lead(c, nd)
+    lo, hi, wd, finite, h0 = (_lead(jnp.asarray(t, dtype=x.dtype), nd)
+                              for t in (lo, hi, wd, finite, h0))
+    h = wd * (_ramp((x - lo) / wd) - finite * _ramp((x - hi) / wd))
+    return jnp.sum(c * (h - h0), axis=-1)
 
-        h0 = w[j] * _softplus(-a[j] / w[j])  # h_j(0), a Python float (static knots)
-        if b[j] is not None:
-            h0 -= w[j] * _softplus(-b[j] / w[j])
-        total = total + c[..., j] * (h(v) - h0)
-    return total
+
+def _lead(a, nd):
+    """``a`` with leading unit axes up to ``nd`` dimensions."""
+    return a.reshape((1,) * (nd - a.ndim) + a.shape)
 
 
 @params_dataclass
