@@ -53,8 +53,10 @@ velocity: F = F_gas(s) + F_valve(s') + F_fric(s') + F_stop(s, s').
 
 from __future__ import annotations
 
+import functools
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -111,7 +113,16 @@ def _ramp0(x: float) -> float:
 
 def _direction(v, c, knots, width, v_ref):
     """sum_j c_j [h_j(v) - h_j(0)] over the segments of one direction; v (...,), c (..., k).
-    The segments are a static (k,) axis: one fused elementwise expression."""
+    The segments are a static (k,) axis: one fused elementwise expression. Its derivative
+    is written out (``_direction_jvp``: dF/dv = sum_j c_j [q'(x_a) - q'(x_b)], dF/dc_j =
+    h_j - h_j(0)), so reverse mode stores one (..., k) basis and dF/dv per call instead of
+    the masks of every clip and max."""
+    return _direction_core(v, c, (tuple(float(k) for k in knots), float(width), float(v_ref)))
+
+
+def _direction_parts(v, c, spec):
+    """(F, dF/dv, basis h - h0) of one direction (``_direction``)."""
+    knots, width, v_ref = spec
     a, b, w = _segments(knots, width, v_ref)
     k = len(a)
     lo = np.asarray(a, dtype=float)
@@ -127,8 +138,26 @@ def _direction(v, c, knots, width, v_ref):
     c = _lead(c, nd)
     lo, hi, wd, finite, h0 = (_lead(jnp.asarray(t, dtype=x.dtype), nd)
                               for t in (lo, hi, wd, finite, h0))
-    h = wd * (_ramp((x - lo) / wd) - finite * _ramp((x - hi) / wd))
-    return jnp.sum(c * (h - h0), axis=-1)
+    xa, xb = (x - lo) / wd, (x - hi) / wd
+    basis = wd * (_ramp(xa) - finite * _ramp(xb)) - h0
+    slope = jnp.clip(0.5 * (xa + 1.0), 0.0, 1.0) - finite * jnp.clip(0.5 * (xb + 1.0), 0.0, 1.0)
+    return jnp.sum(c * basis, axis=-1), jnp.sum(c * slope, axis=-1), basis
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2,))
+def _direction_core(v, c, spec):
+    return _direction_parts(v, c, spec)[0]
+
+
+@_direction_core.defjvp
+def _direction_jvp(spec, primals, tangents):
+    v, c = primals
+    dv, dc = tangents
+    f, dfdv, basis = _direction_parts(v, c, spec)
+    dc = _lead(jnp.asarray(dc), basis.ndim)
+    dv = jnp.asarray(dv)
+    dv = _lead(dv, dfdv.ndim) if dv.ndim else dv
+    return f, dfdv * dv + jnp.sum(dc * basis, axis=-1)
 
 
 def _lead(a, nd):
