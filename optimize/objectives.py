@@ -91,7 +91,8 @@ from trackjax.metrics.vehicles import (
     tracked_metrics,
 )
 
-__all__ = ["Condition", "SimConfig", "Problem", "QC_METRICS", "INPLANE_METRICS",
+__all__ = ["FORWARD_MODE_MAX_VARS", "GRAD_MODES", "value_and_grad_fn",
+           "Condition", "SimConfig", "Problem", "QC_METRICS", "INPLANE_METRICS",
            "GAS_FRAC_MIN", "INVALID_J", "DIVERGED_ACC", "MODELS", "RUNS", "quarter_car_run",
            "inplane_run", "step_check", "quarter_car_base"]
 
@@ -267,12 +268,14 @@ class Problem:
     {metric: limit}; penalty: rho; robust_k: k of the robust form mean + k std over seeds
     (module doc; 0: the seed mean); inputs: road inputs (default: drawn from sim.seed);
     ref: normalisation (K, M) (default: the baseline design's metrics; pass another
-    problem's ``data["ref"]`` to evaluate on fresh seeds with the same J scale).
+    problem's ``data["ref"]`` to evaluate on fresh seeds with the same J scale);
+    grad_mode: "auto" (forward mode up to FORWARD_MODE_MAX_VARS variables, else reverse),
+    "forward" or "reverse".
     """
 
     def __init__(self, model, base, design: Design, conditions, sim: SimConfig, terms: dict,
                  constraints: dict | None = None, penalty: float = 100.0, inputs=None,
-                 robust_k: float = 0.0, ref=None):
+                 robust_k: float = 0.0, ref=None, grad_mode: str = "auto"):
         if model not in MODELS:
             raise ValueError(f"model = {model!r}; allowed: {', '.join(MODELS)}")
         self.model, self.base, self.design = model, base, design.validate().check(base)
@@ -296,6 +299,11 @@ class Problem:
                              f"got n_seeds = {self.sim.n_seeds}")
         self.terms, self.constraints, self.penalty = dict(terms), constraints, float(penalty)
         self.robust_k = float(robust_k)
+        if grad_mode not in GRAD_MODES:
+            raise ValueError(f"grad_mode = {grad_mode!r}; allowed: {', '.join(GRAD_MODES)}")
+        n_vars = len(self.design.variables)
+        self.grad_mode = grad_mode if grad_mode != "auto" else \
+            ("forward" if n_vars <= FORWARD_MODE_MAX_VARS else "reverse")
         self.step_report = step_check(model, base, self.sim.dt)
         self._metrics, self._value = _compiled(self.design, model, self.sim, self.names)
         w = np.array([c.weight for c in self.conditions])
@@ -334,7 +342,7 @@ class Problem:
         return Problem(self.model, self.base, self.design, self.conditions,
                        dataclasses.replace(self.sim, seed=int(seed)), self.terms,
                        self.constraints, self.penalty, robust_k=self.robust_k,
-                       ref=np.asarray(self.data["ref"]))
+                       ref=np.asarray(self.data["ref"]), grad_mode=self.grad_mode)
 
     def with_multipliers(self, lam, rho=None) -> None:
         """Set the augmented-Lagrangian multipliers lam (K, M) >= 0 (0: exterior penalty)
@@ -414,7 +422,8 @@ class Problem:
 
     def value_and_grad(self, u):
         """(J, dJ/du, aux) at u (numpy)."""
-        (j, aux), g = _jit_vg(self._value)(jnp.asarray(u), self.base, self.data)
+        (j, aux), g = _jit_vg(self._value, self.grad_mode)(jnp.asarray(u), self.base,
+                                                            self.data)
         return float(j), np.asarray(g), jax.tree_util.tree_map(np.asarray, aux)
 
     def values(self, us):
@@ -431,14 +440,15 @@ class Problem:
         if (lams is None) != (rhos is None):
             raise ValueError("values_and_grads: give both lams and rhos, or neither")
         if lams is None:
-            (j, aux), g = _jit_vgs(self._value)(jnp.asarray(us), self.base, self.data)
+            (j, aux), g = _jit_vgs(self._value, self.grad_mode)(jnp.asarray(us), self.base,
+                                                                 self.data)
         else:
             data = dict(self.data)
             data["lam"] = jnp.asarray(np.asarray(lams, dtype=float),
                                       dtype=jnp.result_type(self.data["lam"]))
             data["rho"] = jnp.asarray(np.asarray(rhos, dtype=float),
                                       dtype=jnp.result_type(self.data["rho"]))
-            fn = _jit_vgs_per_design(self._value, tuple(sorted(data)))
+            fn = _jit_vgs_per_design(self._value, tuple(sorted(data)), self.grad_mode)
             (j, aux), g = fn(jnp.asarray(us), self.base, data)
         return np.asarray(j), np.asarray(g), jax.tree_util.tree_map(np.asarray, aux)
 
@@ -454,9 +464,38 @@ def _jit_value(value):
     return jax.jit(value)
 
 
+FORWARD_MODE_MAX_VARS = 6
+"""``grad_mode = "auto"`` differentiates in forward mode up to this many design variables
+and in reverse mode above. Forward mode pushes one tangent per variable through the
+simulation alongside the primal (vmapped tangents, one primal pass); reverse mode runs the
+simulation once forward, storing every step (or checkpoints), and once backward. Measured
+on the quarter car of the scaling study (d = 4, 2 x 2 seeds, 5 s): forward mode 2.7x a
+forward simulation, reverse 4.1x (docs/optimize.md, "Gradient cost"); the crossover is
+near d = 7."""
+GRAD_MODES = ("auto", "forward", "reverse")
+
+
+def value_and_grad_fn(value, mode: str):
+    """(u, base, data) -> ((J, aux), dJ/du) of ``value`` by forward mode (jvp over the unit
+    tangents, vmapped) or reverse mode (jax.value_and_grad)."""
+    if mode == "reverse":
+        return jax.value_and_grad(value, has_aux=True)
+    if mode != "forward":
+        raise ValueError(f"grad_mode = {mode!r}; allowed: forward, reverse")
+
+    def fwd(u, base, data):
+        def one(t):
+            return jax.jvp(lambda uu: value(uu, base, data), (u,), (t,), has_aux=True)
+
+        j, dj, aux = jax.vmap(one, out_axes=(None, 0, None))(jnp.eye(u.shape[0], dtype=u.dtype))
+        return (j, aux), dj
+
+    return fwd
+
+
 @functools.lru_cache(maxsize=16)
-def _jit_vg(value):
-    return jax.jit(jax.value_and_grad(value, has_aux=True))
+def _jit_vg(value, mode="reverse"):
+    return jax.jit(value_and_grad_fn(value, mode))
 
 
 @functools.lru_cache(maxsize=16)
@@ -465,14 +504,14 @@ def _jit_values(value):
 
 
 @functools.lru_cache(maxsize=16)
-def _jit_vgs_per_design(value, keys):
+def _jit_vgs_per_design(value, keys, mode="reverse"):
     axes = {k: (0 if k in ("lam", "rho") else None) for k in keys}
-    return jax.jit(jax.vmap(jax.value_and_grad(value, has_aux=True), in_axes=(0, None, axes)))
+    return jax.jit(jax.vmap(value_and_grad_fn(value, mode), in_axes=(0, None, axes)))
 
 
 @functools.lru_cache(maxsize=16)
-def _jit_vgs(value):
-    return jax.jit(jax.vmap(jax.value_and_grad(value, has_aux=True), in_axes=(0, None, None)))
+def _jit_vgs(value, mode="reverse"):
+    return jax.jit(jax.vmap(value_and_grad_fn(value, mode), in_axes=(0, None, None)))
 
 
 def quarter_car_base(preset="seed003_truck", strut="model2", **overrides):

@@ -150,8 +150,12 @@ class OptConfig:
     al_tol: float = 1e-3
     al_rho_growth: float = 4.0
     batched: bool = False
+    grad_mode: str = "auto"
 
     def validate(self):
+        if self.grad_mode not in ("auto", "forward", "reverse"):
+            raise ValueError(f"grad_mode = {self.grad_mode!r}; allowed: auto, forward, reverse "
+                             "(read by the Problem: optimize/objectives.py)")
         if self.method not in ("adam", "lbfgs"):
             raise ValueError(f"method = {self.method!r}; allowed: adam, lbfgs")
         for k in ("max_iter", "starts", "checkpoint_every", "patience", "max_rejects",
@@ -212,7 +216,8 @@ def measure_grad_cost(problem, u=None, repeats=3) -> dict:
         problem.value_and_grad(u)
         tg.append(time.perf_counter() - t)
     f, g = float(np.median(tf)), float(np.median(tg))
-    return {"forward_s": f, "value_and_grad_s": g, "grad_cost": g / f}
+    return {"forward_s": f, "value_and_grad_s": g, "grad_cost": g / f,
+            "grad_mode": getattr(problem, "grad_mode", "reverse")}
 
 
 # ----------------------------------------------------------------------------- checkpoint

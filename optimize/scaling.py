@@ -119,7 +119,8 @@ def family_problem(st: dict, d: int, cfg: ScalingConfig) -> Problem:
     return Problem("quarter_car", base, Design(tuple(variables)),
                    [Condition(**c) for c in st["conditions"]], SimConfig(**st["sim"]),
                    ob["terms"], ob.get("constraints", {}), ob.get("penalty", 100.0),
-                   robust_k=float(ob.get("robust_k", 0.0)))
+                   robust_k=float(ob.get("robust_k", 0.0)),
+                   grad_mode=str(st.get("optimiser", {}).get("grad_mode", "auto")))
 
 
 class _Sequential:

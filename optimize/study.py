@@ -186,7 +186,8 @@ def build_problem(st, conditions=None, terms=None, variables=None, base=None, in
     return Problem(st["model"], base if base is not None else base_params(st), design, conds,
                    SimConfig(**st["sim"]), terms or ob["terms"], ob.get("constraints", {}),
                    ob.get("penalty", 100.0), inputs=inputs,
-                   robust_k=float(ob.get("robust_k", 0.0)))
+                   robust_k=float(ob.get("robust_k", 0.0)),
+                   grad_mode=str(st.get("optimiser", {}).get("grad_mode", "auto")))
 
 
 def _opt_cfg(st):
@@ -318,7 +319,8 @@ def _variant(problem, terms, design):
     the same normalisation (the original baseline's metrics)."""
     return Problem(problem.model, problem.base, design, problem.conditions, problem.sim, terms,
                    problem.constraints, problem.penalty, inputs=problem.inputs,
-                   robust_k=problem.robust_k, ref=np.asarray(problem.data["ref"]))
+                   robust_k=problem.robust_k, ref=np.asarray(problem.data["ref"]),
+                   grad_mode=problem.grad_mode)
 
 
 def pareto_front(st, problem, progress=print) -> dict:

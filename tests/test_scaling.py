@@ -124,3 +124,26 @@ def test_comparison_lower_bound_for_a_method_that_never_arrives():
     assert c["ratio_cma_es_lower"] == pytest.approx(20.0 / 6.0)
     assert c["random"] == 10.0 and c["ratio_random"] == pytest.approx(10.0 / 6.0)
     assert c["ratio_random_lower"] is None
+
+
+def test_forward_and_reverse_mode_gradients_agree(tiny_study):
+    """grad_mode "auto" takes forward mode for d <= FORWARD_MODE_MAX_VARS; both modes give
+    the same gradient (and the same value and aux), single and batched."""
+    from optimize.objectives import FORWARD_MODE_MAX_VARS
+
+    cfg = scaling.ScalingConfig(dims=(4,))
+    fwd = scaling.family_problem(tiny_study, 4, cfg)
+    assert fwd.grad_mode == "forward" and 4 <= FORWARD_MODE_MAX_VARS
+    st = dict(tiny_study)
+    st["optimiser"] = st["optimiser"] | {"grad_mode": "reverse"}
+    rev = scaling.family_problem(st, 4, cfg)
+    assert rev.grad_mode == "reverse"
+    u = fwd.design.u0() + np.array([0.3, -0.2, 0.1, -0.4])
+    j1, g1, a1 = fwd.value_and_grad(u)
+    j2, g2, a2 = rev.value_and_grad(u)
+    assert j1 == pytest.approx(j2, rel=1e-12)
+    np.testing.assert_allclose(g1, g2, rtol=1e-7, atol=1e-12 * np.abs(g2).max())
+    np.testing.assert_allclose(a1["mbar"], a2["mbar"], rtol=1e-12)
+    us = np.stack([u, u + 0.05])
+    _, gb, _ = fwd.values_and_grads(us)
+    np.testing.assert_allclose(gb[0], g1, rtol=1e-9, atol=1e-14)
