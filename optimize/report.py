@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 from trackjax import write_json, write_text
 
@@ -202,14 +203,17 @@ def fig_scaling(res, path) -> Path:
         ok = [(d, v) for d, v in zip(dims, vals, strict=True) if v is not None]
         if ok:
             ax.loglog(*zip(*ok, strict=True), "o-", color=col, label=METHOD_LABELS[m])
-        lb = [(d, b) for d, v, b in zip(dims, vals, bud, strict=True) if v is None]
+        # lower bounds, nudged sideways per method so that equal budgets stay visible
+        lb = [(d * (1 + 0.04 * (i - 1.5)), b) for d, v, b in zip(dims, vals, bud, strict=True)
+              if v is None]
         if lb:
             ax.loglog(*zip(*lb, strict=True), "^", color=col, ms=8, mfc="none",
-                      label=f"{METHOD_LABELS[m]}: > budget" if not ok else None)
+                      label=f"{METHOD_LABELS[m]}: > budget")
     ax.set_xlabel("number of design variables d")
     ax.set_ylabel("forward-simulation equivalents to within 1 % of the best J")
     ax.set_xticks(dims)
     ax.set_xticklabels([str(d) for d in dims])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.suptitle("dimension scaling (open triangles: never within 1 %, drawn at the budget)",
