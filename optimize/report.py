@@ -359,7 +359,8 @@ def markdown(res, figs) -> str:
                              f"{cr or '-'} | {q['iterations']} | {q['sims']:.0f} |")
         fd = res["fd_check"]
         lines += ["", "## Gradient vs central finite differences", "",
-                  "| point | reverse mode dJ/du | central differences | rel. error |",
+                  "| point | autodiff dJ/du (forward or reverse mode) | central differences "
+                  "| rel. error |",
                   "|---|---|---|---|"]
         for k, r in fd.items():
             lines.append(f"| {k} | {', '.join(f'{v:.6g}' for v in r['grad'])} | "
