@@ -23,9 +23,11 @@ scipy==1.13.0
 diffrax==0.7.0
 xarray==2024.6.0
 tqdm==4.60.0
+cmaes==0.13.0
 PINS
 python3 -m pip install ".[test]" -c "$venv/floors.txt"
-python3 -m pip list 2>/dev/null | grep -E "^(jax|jaxlib|optax|numpy|matplotlib|scipy|diffrax|xarray|tqdm) "
+python3 -m pip list 2>/dev/null | grep -E "^(jax|jaxlib|optax|numpy|matplotlib|scipy|diffrax|xarray|tqdm|cmaes) "
 python3 -m pytest -q -p no:cacheprovider tests/test_simulate.py tests/test_batch.py \
     tests/test_progress_io.py tests/test_metrics.py tests/test_quarter_car.py \
-    tests/test_adaptive.py tests/test_histories.py tests/test_scipy_equivalence.py
+    tests/test_adaptive.py tests/test_histories.py tests/test_scipy_equivalence.py \
+    tests/test_gradient_free.py

@@ -69,8 +69,11 @@ def test_command_writes_and_reads_the_cache(tmp_path):
     entries = sorted(p.name for p in cache.iterdir())
     assert first["misses"] >= 1 and entries, (first, entries)
     second, m2 = _run(tmp_path, cache)
-    assert second["hits"] >= 1, second
-    assert sorted(p.name for p in cache.iterdir()) == entries  # nothing new compiled
+    # every program the first run cached is read back; a program whose compile time sits
+    # near the cache's threshold (trackjax.cache.MIN_COMPILE_S) may be written by the
+    # second run only, when the machine is loaded, so the entries may grow but not change
+    assert second["hits"] >= len(entries), (second, entries)
+    assert set(entries) <= {p.name for p in cache.iterdir()}
     assert m1 == m2  # the same numbers from the cached programs
 
 
