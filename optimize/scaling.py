@@ -185,7 +185,7 @@ def run_dimension(st, d, cfg: ScalingConfig, progress=print) -> dict:
         b_sims = (r["sims_total"] if m == "gradient" else budget * n_sim)
         rows[m] = _method_row(r, target, n_sim, b_sims, oos)
     g = rows["gradient"]["sims_to_1pct"]
-    ratios = {}
+    ratios: dict[str, dict | None] = {}
     for m in rows:
         if m == "gradient":
             continue

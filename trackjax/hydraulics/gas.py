@@ -29,6 +29,7 @@ reduces to the polytropic law.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from trackjax.hydraulics.smooth import safe_pow
 
@@ -36,6 +37,7 @@ P_ATM = 101325.0  # standard atmosphere [Pa]; seed 001 Table 2 rounds it to 1.01
 
 __all__ = [
     "P_ATM",
+    "check_gas_spring",
     "gas_pressure",
     "gas_force",
     "gas_stiffness",
@@ -86,3 +88,18 @@ def thermal_gas_rhs(temperature, volume, volume_rate, wall_temperature, tau, gam
     """dT/dt of the gas [K/s] (energy equation, Pourmovahed & Otis 1990)."""
     heat = (wall_temperature - temperature) / tau
     return heat - (gamma - 1.0) * temperature * volume_rate / volume
+
+
+def check_gas_spring(p0, v0, area, stroke_max, p_atm=P_ATM) -> None:
+    """Boundary checks of a gas spring of charge p0 (absolute) and volume v0 at full
+    extension, compressed by area * stroke up to the bump stop at stroke_max: p0 > p_atm,
+    and V = v0 - area * stroke_max > 0 (the stop engages before the gas volume vanishes).
+    Raises ValueError naming ``strut.p0`` / ``strut.stroke_max`` and the allowed range."""
+    if np.any(np.asarray(p0) <= np.asarray(p_atm)):
+        raise ValueError(f"strut.p0 = {p0} Pa is an absolute charge pressure and must exceed "
+                         f"p_atm = {p_atm} Pa")
+    vmax = np.asarray(v0) / np.asarray(area)
+    if np.any(np.asarray(stroke_max) >= vmax):
+        raise ValueError(f"strut.stroke_max = {stroke_max} m leaves no gas volume: allowed range "
+                         f"(0, {np.array2string(vmax, precision=4)}) m (v0/a2); the bump stop "
+                         "must engage before V reaches 0")

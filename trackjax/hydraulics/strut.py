@@ -79,7 +79,13 @@ import numpy as np
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_choice, check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.friction import seal_friction_han, stribeck_friction
-from trackjax.hydraulics.gas import P_ATM, gas_pressure, thermal_gas_pressure, thermal_gas_rhs
+from trackjax.hydraulics.gas import (
+    P_ATM,
+    check_gas_spring,
+    gas_pressure,
+    thermal_gas_pressure,
+    thermal_gas_rhs,
+)
 from trackjax.hydraulics.realgas import bwr_density, bwr_pressure, real_gas_temperature_rhs
 from trackjax.hydraulics.restriction import inertance, orifice_dp, tube_area, tube_dp
 from trackjax.hydraulics.smooth import safe_pow, softplus
@@ -251,18 +257,7 @@ class ConsistentStrut:
         check_polytropic_exponent(self.n)
         if np.any(np.asarray(self.a1) <= np.asarray(self.a2)):
             raise ValueError(f"strut.a1 = {self.a1} must exceed strut.a2 = {self.a2}")
-        if np.any(np.asarray(self.p0) <= np.asarray(self.p_atm)):
-            raise ValueError(
-                f"strut.p0 = {self.p0} Pa is an absolute charge pressure and must exceed "
-                f"p_atm = {self.p_atm} Pa"
-            )
-        vmax = np.asarray(self.v0) / np.asarray(self.a2)
-        if np.any(np.asarray(self.stroke_max) >= vmax):
-            raise ValueError(
-                f"strut.stroke_max = {self.stroke_max} m leaves no gas volume: allowed range "
-                f"(0, {np.array2string(vmax, precision=4)}) m (v0/a2); the bump stop must "
-                "engage before V reaches 0"
-            )
+        check_gas_spring(self.p0, self.v0, self.a2, self.stroke_max, self.p_atm)
         return self
 
     def linearisation_strokes(self) -> dict:

@@ -63,7 +63,7 @@ import numpy as np
 from trackjax._struct import params_dataclass, static_field
 from trackjax._validate import check_nonnegative, check_positive, check_range
 from trackjax.hydraulics.friction import stribeck_friction
-from trackjax.hydraulics.gas import P_ATM, gas_pressure
+from trackjax.hydraulics.gas import P_ATM, check_gas_spring, gas_pressure
 from trackjax.hydraulics.stops import end_stop_force
 
 __all__ = ["KnotLaw", "ValveStrut", "knot_law_from", "valve_strut_from", "geometric_knots"]
@@ -280,14 +280,7 @@ class ValveStrut:
         for name in ("stop_stiffness", "stop_damping", "f_coulomb", "f_static", "c_viscous"):
             check_nonnegative(f"strut.{name}", getattr(self, name))
         check_range("strut.n", self.n, 1.0, 1.67)
-        if np.any(np.asarray(self.p0) <= np.asarray(self.p_atm)):
-            raise ValueError(f"strut.p0 = {self.p0} Pa is absolute and must exceed p_atm = "
-                             f"{self.p_atm} Pa")
-        vmax = np.asarray(self.v0) / np.asarray(self.a2)
-        if np.any(np.asarray(self.stroke_max) >= vmax):
-            raise ValueError(f"strut.stroke_max = {self.stroke_max} m leaves no gas volume: "
-                             f"allowed range (0, {np.array2string(vmax, precision=4)}) m "
-                             "(v0/a2)")
+        check_gas_spring(self.p0, self.v0, self.a2, self.stroke_max, self.p_atm)
         return self
 
     def linearisation_strokes(self) -> dict:
