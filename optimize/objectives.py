@@ -470,7 +470,7 @@ and in reverse mode above. Forward mode pushes one tangent per variable through 
 simulation alongside the primal (vmapped tangents, one primal pass); reverse mode runs the
 simulation once forward, storing every step (or checkpoints), and once backward. Measured
 on the quarter car of the scaling study (d = 4, 2 x 2 seeds, 5 s): forward mode 2.7x a
-forward simulation, reverse 4.1x (docs/optimize.md, "Gradient cost"); the crossover is
+forward simulation, reverse 4.1x (docs/optimize.md, "How it works", Gradients); the crossover is
 near d = 7."""
 GRAD_MODES = ("auto", "forward", "reverse")
 
