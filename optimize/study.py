@@ -16,7 +16,10 @@ Kinds (``kind`` key):
 
 TOML layout: ``name``, ``title``, ``kind``, ``model`` ("quarter_car" | "inplane");
 ``[base]`` (preset, strut (quarter car), overrides = {parameter path: value} written with
-trackjax.replace, e.g. per-station arrays), ``[sim]`` (SimConfig), ``[[conditions]]``
+trackjax.replace, e.g. per-station arrays, calibrated = "file.toml": a calibration of
+trackjax.identify.export, relative to the study file's folder or the repository root;
+quarter car: strut "calibrated" (the default then), in-plane: the seed-001 unit's fields
+from it, unit_overrides), ``[sim]`` (SimConfig), ``[[conditions]]``
 (road_class, speed_kmh, weight), ``[[variables]]`` (Variable: name, path, lo, hi, init,
 transform, unit, scale; optimize/design.py), ``[objective]`` (terms, constraints, penalty),
 ``[optimiser]`` (OptConfig), ``[baselines]`` (grid = points per variable, nelder_mead = max
@@ -50,8 +53,8 @@ KINDS = ("optimise", "d_sweep", "comfort_limit", "scaling")
 _KEYS = {"name", "title", "kind", "model", "base", "sim", "conditions", "variables",
          "objective", "optimiser", "baselines", "slices", "d_sweep", "comfort_limit",
          "gradient_quality", "scaling", "out_of_sample", "pareto", "fd_check"}
-_BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides", "valve_segments"},
-              "inplane": {"preset", "overrides", "valve"}}
+_BASE_KEYS = {"quarter_car": {"preset", "strut", "overrides", "valve_segments", "calibrated"},
+              "inplane": {"preset", "overrides", "valve", "calibrated"}}
 
 
 _REQUIRED = {  # kind: tables / keys a study of that kind must have
@@ -158,12 +161,20 @@ def base_params(st):
     the overrides made the unit per-station), so that "suspension.unit.valve.c_comp[i][j]"
     is a design path."""
     b = st.get("base", {})
+    cal = _calibration(st, b["calibrated"]) if "calibrated" in b else None
     if st["model"] == "quarter_car":
         extra = {"valve_segments": int(b["valve_segments"])} if "valve_segments" in b else {}
+        if cal is not None:
+            extra["calibrated"] = cal
         base = quarter_car_preset(b.get("preset", "seed003_truck"),
-                                  strut=b.get("strut", "model2"), **extra)
+                                  strut=b.get("strut", "model2" if cal is None else "calibrated"),
+                                  **extra)
     else:
         base = inplane_preset(b.get("preset", "han2017_vehicle"))
+        if cal is not None:
+            from trackjax.identify.export import unit_overrides
+
+            base = replace(base, unit_overrides(cal, base.suspension.unit)[0])
     overrides = {k: jnp.asarray(v, dtype=jnp.result_type(float)) if isinstance(v, list) else v
                  for k, v in b.get("overrides", {}).items()}
     base = replace(base, overrides) if overrides else base
@@ -177,6 +188,22 @@ def base_params(st):
                              f"{sorted(need)} (required) and {sorted(extra)} (optional)")
         base = replace(base, {"suspension.unit": with_valve(base.suspension.unit, **v)})
     return base
+
+
+def _calibration(st, path):
+    """The Calibration of ``[base] calibrated``: an absolute path, else relative to the
+    study file's folder, then to the repository root (ValueError naming the key)."""
+    from trackjax.identify.export import load_calibration
+
+    p = Path(str(path))
+    repo = STUDY_DIR.parents[1]
+    cands = [p] if p.is_absolute() else [Path(st.get("_path", ".")).parent / p, repo / p]
+    for c in cands:
+        if c.is_file():
+            return load_calibration(c)
+    raise ValueError(f"[base] calibrated = {str(path)!r}: no such file (looked in "
+                     f"{', '.join(str(c) for c in cands)}); allowed: a calibration TOML "
+                     "(trackjax.identify.export.export_calibration)")
 
 
 def build_problem(st, conditions=None, terms=None, variables=None, base=None, inputs=None):

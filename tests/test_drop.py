@@ -116,8 +116,9 @@ def test_loop_reports_progress_with_ticks(linear_loop):
     """Stage messages through progress(message); the candidate fits of each step through
     trackjax.progress.tick: 0 of n before, i of n after each candidate."""
     _, _, rec = linear_loop
-    assert rec.messages[0].startswith("base: validation NRMSE")
-    assert any(m.startswith("  seal_friction: validation NRMSE") for m in rec.messages)
+    assert rec.messages[0].startswith("base fit: HalfCarDropRig")
+    assert any(m.startswith("  candidate seal_friction: validation NRMSE")
+               for m in rec.messages)
     n = len(CANDIDATES)
     assert rec.ticks == [(i, n, "step 1: candidate fits") for i in range(n + 1)]
 

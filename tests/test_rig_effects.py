@@ -392,7 +392,7 @@ def test_param_specs_and_registry():
     assert fx.available_effects(QuarterCarRig) == ["seal_friction", "end_stop", "sensor_delay"]
     no_t = _data("HanUnitRig", temperature=False)
     assert "gas_temperature" not in fx.available_effects(HanUnitRig, no_t)
-    assert len(fx.available_effects(HanUnitRig(), _data("HanUnitRig"))) == 9
+    assert len(fx.available_effects(HanUnitRig(), _data("HanUnitRig"))) == 12
     m = HanUnitRig(fit_offset=True).with_effect("leakage").with_effect("seal_friction")
     assert m.effects == ("seal_friction", "leakage") and m.fit_offset
 
@@ -519,4 +519,4 @@ def test_close_the_loop_ticks_over_candidates():
     assert bar.ticks == [(i, 2, "step 1: candidate fits") for i in range(3)]
     assert bar.messages[0].startswith("base fit: GasDamperRig")
     assert sum(m.startswith("  candidate ") for m in bar.messages) == 2
-    assert bar.messages[-1].startswith("added sensor_delay: hold-out NRMSE")
+    assert any(m.startswith("added sensor_delay: validation NRMSE") for m in bar.messages)

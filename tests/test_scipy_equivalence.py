@@ -279,7 +279,7 @@ def test_gas_damper_synthetic_same_minimum():
     rig = GasDamperRig(fit_offset=False, valve="digressive")
     t = np.arange(0.0, 2.0, 1 / 500.0)
     x = 0.015 * np.sin(2 * np.pi * 1.5 * t) + 0.004 * np.sin(2 * np.pi * 6.3 * t + 0.4)
-    truth = {"p0": 1.1e6, "c_comp": 2200.0, "c_reb": 3500.0, "vb_comp": 0.08}
+    truth = {"p0": 1.1e6, "c_comp": 2200.0, "c_reb": 3500.0, "s_comp": 1 / 0.08}
     rec = simulate_rig_record(rig, truth, t, x, noise_std=5.0, key=jax.random.key(3))
     data = rig_data(rec)
     spec, meas = rig.param_spec(data), np.asarray(data.F)
@@ -340,7 +340,8 @@ def test_degenerate_valve_does_not_stall_the_candidate_fit(shared_data):
     rec = load_damper_dyno(path)
     rig = GasDamperRig(fit_offset=False, valve="digressive", p0=rec.meta["gas_charge_abs_Pa"])
     res = close_the_loop(rec, rig=rig, n_starts=2, max_effects=1, candidates=["sensor_delay"],
-                         decimate=4, smooth_window=default_window(1.0 / rec.dt, 3, 10.0))
+                         decimate=4, smooth_window=default_window(1.0 / rec.dt, 3, 10.0),
+                         discover=False, backward=False)
     rep = res.report
     assert rep["effects_added"] == ["sensor_delay"]
     assert rep["nrmse_validation_after"] < 0.8 * rep["nrmse_validation_before"]

@@ -96,14 +96,20 @@ def calibration_plots(result) -> dict[str, Figure]:
     y1 = np.asarray(result.rig.predict(th1, d))
     ho = result.split[2]
     names = ["base"] + list(result.report["effects_added"])
+    out = getattr(result.rig, "output", "force")
+    ylab, rlab = {"body_acc": ("body acceleration [m/s^2]", "residual [m/s^2]"),
+                  "z_b": ("body displacement [m]", "residual [m]")}.get(
+        out, ("force [N]", "residual [N]"))
     loops = Figure(figsize=(11, 4))
     ax = loops.subplots(1, 2)
-    for a, s, lab in ((ax[0], x * 1e3, "stroke [mm]"), (ax[1], v, "velocity [m/s]")):
+    xl, vl = ("road [mm]", "road velocity [m/s]") if out in ("body_acc", "z_b") else (
+        "stroke [mm]", "velocity [m/s]")
+    for a, s, lab in ((ax[0], x * 1e3, xl), (ax[1], v, vl)):
         a.plot(s[ho], meas[ho], ".", ms=1.5, color="0.6", label="measured (hold-out)")
         a.plot(s[ho], y0[ho], ".", ms=1.0, label="base model")
         a.plot(s[ho], y1[ho], ".", ms=1.0, label=" + ".join(names))
         a.set_xlabel(lab)
-        a.set_ylabel("force [N]")
+        a.set_ylabel(ylab)
     ax[0].legend(fontsize=7, markerscale=6)
     loops.tight_layout()
 
@@ -117,13 +123,13 @@ def calibration_plots(result) -> dict[str, Figure]:
         a.plot(s, e0, ".", ms=1, alpha=0.5, label="before")
         a.plot(s, e1, ".", ms=1, alpha=0.5, label="after")
         a.set_xlabel(lab)
-        a.set_ylabel("residual [N]")
+        a.set_ylabel(rlab)
     ax[0].legend(fontsize=7, markerscale=6)
     for e, lab in ((e0, "before"), (e1, "after")):
         f, ps = residual_psd(e, d.dt)
         ax[-1].loglog(f[1:], ps[1:], label=lab)
     ax[-1].set_xlabel("frequency [Hz]")
-    ax[-1].set_ylabel("residual PSD [N^2/Hz]")
+    ax[-1].set_ylabel("residual PSD [" + rlab.split("[")[1].rstrip("]") + "^2/Hz]")
     ax[-1].legend(fontsize=7)
     resid.tight_layout()
     return {"loops": loops, "residuals": resid}

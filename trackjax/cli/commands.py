@@ -158,7 +158,8 @@ def add_reproduce(repsub) -> None:
 
 # ----------------------------------------------------------------------------- calibrate
 def load_any(path, fmt="auto", columns=None):
-    """Load a strut-rig record: native CSV, damper-dyno CSV, or any CSV via a column map."""
+    """Load a strut-rig record: native CSV, damper-dyno CSV, or any CSV via a column map
+    (a half-car .lvm goes to the drop rig: ``trackjax calibrate`` handles it)."""
     from trackjax.identify.data import load_csv, load_damper_dyno, load_native, parse_column_map
 
     path = Path(path)
@@ -210,41 +211,101 @@ def _check_rig_preset(model, preset) -> None:
                          f"{', '.join(fits)} or a .toml path with a [unit] table")
 
 
+def _calibrate_drop(args) -> int:
+    """A half-car drop record (.lvm): the same loop on the drop rig (identify/drop.py)."""
+    from trackjax.identify.data import load_half_car_drop
+    from trackjax.identify.drop import HalfCarDropRig, close_drop_loop, drop_data
+
+    if len(args.data) != 1:
+        raise ValueError("DATA: one .lvm drop record at a time (a drop campaign is not "
+                         "supported); got " + ", ".join(args.data))
+    lv = load_half_car_drop(args.data[0])
+    data = drop_data(lv)
+    rig = HalfCarDropRig(added_mass_kg=float(lv.meta.get("added_mass") or 0.0),
+                         fit_roll_inertia=lv.meta.get("motion") == "roll")
+    with progress_of(args) as pr:
+        res = close_drop_loop(data, rig, n_starts=args.starts, max_effects=args.max_effects,
+                              progress=pr)
+    write_report(res, args.report)
+    _print_summary(res.report, args.report)
+    return 0
+
+
+def _print_summary(r, report_path) -> None:
+    from trackjax.identify.loop import format_value
+
+    print(f"effects added: {', '.join(r['effects_added']) or '(none)'}")
+    print(f"NRMSE train      {r['nrmse_train_before']:.4f} -> {r['nrmse_train_after']:.4f}")
+    if "nrmse_validation_before" in r:
+        print(f"NRMSE validation {r['nrmse_validation_before']:.4f} -> "
+              f"{r['nrmse_validation_after']:.4f}  (chose the effects)")
+    print(f"NRMSE hold-out   {r['nrmse_holdout_before']:.4f} -> {r['nrmse_holdout_after']:.4f}"
+          "  (seen by no fit and no choice)")
+    for name, e in r.get("parameters", {}).items():
+        print("  " + format_value(name, e))
+    for rec in r.get("records", []):
+        loro = rec.get("nrmse_loro")
+        print(f"record {rec['source']}: hold-out NRMSE {rec['nrmse_holdout_before']:.4f} -> "
+              f"{rec['nrmse_holdout_after']:.4f}"
+              + (f", leave-one-record-out {loro:.4f}" if loro is not None else ""))
+        for name, e in rec["parameters"].items():
+            print("    " + format_value(name, e))
+    for c in r.get("confounded", []):
+        print(f"confounded: {' vs '.join(c['effects'])} ({c['resolution']})")
+    print(f"outcome: {r['outcome']}")
+    print(f"report written: {report_path}")
+
+
 def _cmd_calibrate(args) -> int:
     enable_x64()
+    if any(str(d).lower().endswith(".lvm") for d in args.data):
+        return _calibrate_drop(args)
     from trackjax.identify.loop import close_the_loop, make_rig
 
-    _check_rig_preset(args.model, args.preset)
-    rec = load_any(args.data, args.format, args.columns)
-    fit_offset = True if args.fit_offset else (not rec.meta.get("displacement_zero_known", True))
-    rig = make_rig(args.model, args.preset, fit_offset)
-    win = None
-    if args.smooth_hz:
-        from trackjax.identify.rig import default_window
-
-        win = default_window(1.0 / rec.dt, 3, args.smooth_hz)
+    if args.preset != "auto":
+        _check_rig_preset(args.model, args.preset)
+    recs = [load_any(d, args.format, args.columns) for d in args.data]
+    preset = args.preset
+    if preset == "auto":
+        preset = "gas_damper" if all(r.meta.get("format") == "damper_dyno" for r in recs) \
+            else "han2017_unit"
+    _check_rig_preset(args.model, preset)
+    per = tuple(n for n in (args.per_record or "").split(",") if n)
+    if args.fit_area and (args.model != "strut" or preset not in ("gas_damper", "gas-damper")):
+        raise ValueError(f"--fit-area with --model {args.model} --preset {preset}; allowed "
+                         "only with --model strut --preset gas_damper")
+    rigs = [make_rig(args.model, preset, bool(args.fit_offset), valve=args.valve,
+                     p0=rec.meta.get("gas_charge_abs_Pa"), fit_area=args.fit_area)
+            for rec in recs]
+    campaign = len(recs) > 1
     with progress_of(args) as pr:
-        res = close_the_loop(rec, rig=rig, n_starts=args.starts, max_effects=args.max_effects,
-                             split_mode=args.split, smooth_window=win, progress=pr)
+        res = close_the_loop(recs if campaign else recs[0], rig=rigs if campaign else rigs[0],
+                             n_starts=args.starts, max_effects=args.max_effects,
+                             split_mode=args.split, smooth_hz=args.smooth_hz,
+                             per_record=per, prior_width=args.prior_width, progress=pr)
     write_report(res, args.report)
-    r = res.report
-    print(f"effects added: {', '.join(r['effects_added']) or '(none)'}")
-    print(f"NRMSE train    {r['nrmse_train_before']:.4f} -> {r['nrmse_train_after']:.4f}")
-    print(f"NRMSE hold-out {r['nrmse_holdout_before']:.4f} -> {r['nrmse_holdout_after']:.4f}")
-    print(f"outcome: {r['outcome']}")
-    print(f"report written: {args.report}")
+    _print_summary(res.report, args.report)
+    if args.export:
+        from trackjax.identify.loop import export_result
+
+        print(f"calibrated preset written: {export_result(res, args.export, args.export_record)}")
     if args.plots:
         from trackjax.plots import calibration_figures
 
-        for p in calibration_figures(res, Path(args.plots)):
-            print(f"figure written: {p}")
+        for i in range(len(recs)):
+            sub = res.record(i) if campaign else res
+            stem = Path(recs[i].source).stem if campaign else "calibration"
+            for p in calibration_figures(sub, Path(args.plots), stem=stem):
+                print(f"figure written: {p}")
     return 0
 
 
 def add_calibrate(cal) -> None:
     """The options of ``trackjax calibrate`` on the parser ``cal``."""
-    cal.add_argument("data",
-                     help="data file (native CSV, damper-dyno CSV, .lvm, or CSV + --columns)")
+    cal.add_argument("data", nargs="+",
+                     help="data file(s): native CSV, damper-dyno CSV, CSV + --columns (strut or "
+                          "quarter-car records; several = one campaign, one model), or one "
+                          "half-car drop record (.lvm, the drop rig)")
     cal.add_argument("--columns", default=None,
                      help="column map 'time=NAME:UNIT,displacement=NAME:UNIT,force=NAME:UNIT' "
                           "(default: none, the format is read from the header)")
@@ -252,22 +313,44 @@ def add_calibrate(cal) -> None:
                      help="record format (auto: from the header)")
     cal.add_argument("--model", default="strut", choices=("strut", "quarter-car"),
                      help="rig model fitted to the record")
-    cal.add_argument("--preset", default="han2017_unit",
-                     help="han2017_unit (seed-001 unit), gas_damper (generic), or a .toml path "
-                          "with a [unit] table (default: han2017_unit)")
+    cal.add_argument("--preset", default="auto",
+                     help="gas_damper (generic gas damper), han2017_unit (seed-001 unit), or a "
+                          ".toml path with a [unit] table (default auto: gas_damper for "
+                          "damper-dyno files, else han2017_unit)")
+    cal.add_argument("--valve", default="digressive", choices=("digressive", "quadratic"),
+                     help="valve law of the gas damper (default: digressive, the docs' pipeline)")
     cal.add_argument("--fit-offset", action="store_true",
-                     help="fit the displacement zero (for data whose zero is unknown)")
+                     help="fit the displacement zero x_off in place of the gas volume v0 "
+                          "(default: v0 absorbs an unknown zero)")
+    cal.add_argument("--fit-area", action="store_true",
+                     help="fit the gas damper's rod area (identifiable in a campaign with "
+                          "--per-record p0 and declared charges)")
+    cal.add_argument("--per-record", default="",
+                     help="parameters fitted per record, comma separated (e.g. p0,v0); the "
+                          "others are shared by the campaign (default: none)")
+    cal.add_argument("--prior-width", type=number("--prior-width"), default=0.1,
+                     help="relative sd of the prior on a per-record p0 at its declared charge "
+                          "[-] (default 0.1)")
     cal.add_argument("--report", default="report.json", help="report JSON path")
+    cal.add_argument("--export", default=None,
+                     help="write the calibrated strut/unit as a preset TOML (parameters, "
+                          "effects, covariance) for simulate and the studies")
+    cal.add_argument("--export-record", type=count("--export-record", minimum=0), default=0,
+                     help="record whose per-record parameters the export carries [-] "
+                          "(default 0)")
     cal.add_argument("--plots", default=None,
                      help="folder for the calibration figures (default: none)")
-    cal.add_argument("--starts", type=count("--starts"), default=3,
-                     help="multi-start fits per model [-]")
-    cal.add_argument("--max-effects", type=count("--max-effects", minimum=0), default=3,
+    cal.add_argument("--starts", type=count("--starts"), default=2,
+                     help="multi-start fits of the base model [-]")
+    cal.add_argument("--max-effects", type=count("--max-effects", minimum=0), default=4,
                      help="most candidate effects added [-]")
     cal.add_argument("--split", default="interleaved", choices=("interleaved", "tail"),
-                     help="hold-out segments interleaved through the record, or its tail")
+                     help="validation/hold-out segments interleaved through the record, or "
+                          "its tail")
     cal.add_argument("--smooth-hz", type=number("--smooth-hz"), default=None,
-                     help="Savitzky-Golay smoothing cutoff for v and a [Hz] (default: 50 Hz)")
+                     help="Savitzky-Golay smoothing cutoff for v and a [Hz] (default: auto, "
+                          "5x the displacement's highest content within 10-50 Hz: 10-11 Hz "
+                          "on the dyno files, the docs' pipeline)")
     add_quiet(cal)
     cal.set_defaults(func=_cmd_calibrate)
 

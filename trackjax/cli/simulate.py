@@ -314,13 +314,25 @@ def _cmd_simulate_quarter_car(args) -> int:
     n = _n_steps(args)
     _check_save(args, "quarter_car", n)
     say = progress_of(args)
-    params = quarter_car_preset(args.preset, strut=args.strut)
+    if (args.strut == "calibrated") != (args.calibrated is not None):
+        raise ValueError(f"--calibrated = {args.calibrated!r} with --strut {args.strut}; "
+                         "allowed: --strut calibrated --calibrated FILE.toml (a calibration "
+                         "written by trackjax.identify.export), e.g. with --preset "
+                         "fsae_quarter_car")
+    if args.strut == "calibrated":
+        from trackjax.identify.export import calibrated_quarter_car
+
+        params = calibrated_quarter_car(args.preset, args.calibrated)
+    else:
+        params = quarter_car_preset(args.preset, strut=args.strut)
     model = QuarterCar()
     speed = args.speed_kmh / 3.6
     l_c = float(params.tire_contact_length)
     print(f"trackjax quarter car: preset {args.preset}, strut {args.strut}, {_road_text(args)}, "
           f"{args.speed_kmh:g} km/h, {args.duration:g} s, dt = {args.dt * 1e3:g} ms (RK4)")
     attrs = _attrs(args, "quarter-car", strut=args.strut)
+    if args.calibrated is not None:
+        attrs["calibrated"] = str(args.calibrated)
     if args.road == "iso":
         say(f"Monte Carlo: {args.seeds} seeds x {args.duration:g} s ...")
         res = quarter_car_monte_carlo(params, args.road_class, speed, args.seeds, seed=args.seed,
@@ -556,7 +568,11 @@ def add_simulate(simsub) -> None:
         if vehicle == "quarter-car":
             p.add_argument("--strut", default="model1", choices=STRUT_KINDS,
                            help="strut model: seed-003 Model 1 / 2 as written, or the "
-                                "consistent strut")
+                                "consistent strut, or 'calibrated' (with --calibrated)")
+            p.add_argument("--calibrated", default=None, metavar="FILE",
+                           help="for --strut calibrated: a calibration TOML "
+                                "(trackjax.identify.export; coil spring from --preset, e.g. "
+                                "fsae_quarter_car)")
         if vehicle == "platform":
             p.add_argument("--config", default="basic", choices=PLATFORM_CONFIGS,
                            help="seed-002 configuration (torsion bars; spring packs)")

@@ -35,14 +35,40 @@ Stribeck excess dF_s per side, ``stribeck_friction`` of hydraulics/friction.py, 
 width v_eps = 2 mm/s, Stribeck velocity fixed at 10 mm/s: it is not identifiable from
 these records); end_stop (bump stop, gap from equilibrium, w = 1 mm); sensor_delay
 (unsprung channels read at t - delay); quadratic_damping (c2 per side); tire_damping
-(c_t); acquisition_lag.
+(c_t); acquisition_lag; breakaway_friction (``breakaway_law``: a static friction F_s per
+side that decays with the stroke rate, no Coulomb part, smoothing width tied to the
+integrator so that it can hold a station: see below).
 
-Loop (``close_drop_loop``): split_three of loop.py (10 contiguous time segments, 60/20/20
-train/validation/hold-out, interleaved); candidates ranked by rank_candidates on combined
-validation NRMSE (RMS over channels of per-channel NRMSE) + BIC on train; hold-out only
-reported. Each candidate is fitted from two starts (current fit; and the same with c, k
-and gain re-started at their defaults, so no compensation is inherited); the better train
-cost is kept. Modes: eigenvalues of the linear part (``model_modes``); ``free_decay`` fits
+breakaway_friction (stiction / breakaway force per side; Stribeck curve with a Gaussian
+decay, Armstrong-Helouvry, Dupont & Canudas de Wit, Automatica 30 (1994) 1083; tanh
+regularisation of the stick branch, Pennestri et al., Nonlinear Dyn. 83 (2016) 1785)::
+
+    F_b,j = -F_s,j exp(-(s_j'/v_b)^2) tanh(s_j'/w_j),  w_j = sqrt(v_0^2 + (F_s,j/C)^2)
+
+F_s,j = f_break_j (the breakaway force, log-parameter, draws 5..1000 N), v_b = v_break
+(shared, log, draws 3..200 mm/s), v_0 = ``v_stick`` (1 mm/s), C = ``stick_damping``
+(2e4 N s/m): the law's slope at s' = 0 is F_s/w <= C, the station is held to a creep
+rate <= w atanh(load/F_s) while the load on it stays below F_s. C bounds the stiff mode
+it makes: with slope C on both struts (B = [b_L, b_R] the strut directions in (z, phi,
+u_l, u_r), M = diag(m_b, I, m_u, m_u)) the fastest eigenvalue is lambda = -C/mu, mu = 1/
+eig_max(B^T M^-1 B) = 1/(1/m_u + 1/m_b + a^2/I + |1/m_b - a^2/I|) (the struts' relative
+motion in roll); explicit RK4 is stable for C dt_sim/mu < 2.785 (trackjax.stepsize), and
+``check_data`` refuses dt_sim with C dt_sim/mu_min > ``STICK_CFL_MAX`` = 2 (mu_min at the
+smallest roll inertia the fit may reach: 21.8 kg, dt_sim <= 2.2 ms at the defaults). A
+narrower smoothing (the seal friction's 2 mm/s with F_s = 300 N: slope 1.5e5 N s/m,
+lambda dt = 9.4 at mu = 31.8 kg) is beyond that limit at dt_sim = 2 ms; a LuGre bristle
+state (hydraulics/friction.py) is stiffer still when it slides (relaxation rate sigma0
+|v|/g: 3e5 N/m x 0.2 m/s / 20 N = 3000 1/s, x dt = 6).
+
+Loop (``close_drop_loop``): the one loop of identify/loop.py (``run_loop`` over the
+``drop_target``): split_three (10 contiguous time segments, 60/20/20 train/validation/
+hold-out, interleaved, the same rows of every channel); groups = the four channels
+(combined NRMSE = RMS over channels); candidates judged by the combined validation NRMSE,
+the likelihood-ratio test and the identifiability gate (DROP_NEUTRAL: the neutral values);
+each candidate is fitted from the nested start (parent + neutral effect), the parent +
+the effect's start values, and that with c, k and gain re-started at their defaults (so
+no compensation is inherited); the lower train cost is kept; backward elimination after.
+Modes: eigenvalues of the linear part (``model_modes``); ``free_decay`` fits
 a damped sinusoid to a measured (or modelled) free response.
 """
 
@@ -59,20 +85,21 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import least_squares
 
+from trackjax._io import json_ready
 from trackjax._struct import params_dataclass, static_field
 from trackjax.hydraulics.friction import stribeck_friction
 from trackjax.hydraulics.smooth import softplus
 from trackjax.identify.data import LvmRecord
-from trackjax.identify.diagnose import diagnose, explain_remaining, rank_candidates
+from trackjax.identify.diagnose import diagnose
 from trackjax.identify.fit import FitResult, fit_least_squares, nrmse
-from trackjax.identify.loop import split_three
+from trackjax.identify.loop import LoopResult, Target, param_table, run_loop, split_three
 from trackjax.identify.params import ParamSpec
-from trackjax.progress import tick
 from trackjax.protocols import Model
 from trackjax.simulate import simulate
 
 __all__ = ["RIG", "CHANNELS", "DROP_EFFECTS", "DropData", "drop_data", "make_drop_data",
            "HalfCarDropRig", "fit_drop", "channel_errors", "signals", "close_drop_loop",
+           "drop_target", "DROP_NEUTRAL", "DropLoopResult", "breakaway_law",
            "model_modes", "free_decay"]
 
 RIG = {"m_body": 433.0, "i_roll": 82.7, "m_unsprung": 56.1, "k_s": 20.5e3, "k_t": 147.2e3,
@@ -98,7 +125,12 @@ DROP_EFFECTS = {
         "c2_RH": P(500.0, "log", 10.0, 1e4, unit="N s^2/m^2", doc="c2 v|v| RH")},
     "tire_damping": {"c_t": P(50.0, "log", 5.0, 1000.0, unit="N s/m", doc="tyre damping")},
     "acquisition_lag": {"acq_lag": P(0.0, "none", scale=0.01, unit="s")},
+    "breakaway_friction": {
+        "f_break_LH": P(30.0, "log", 5.0, 1000.0, unit="N", doc="breakaway force LH"),
+        "f_break_RH": P(30.0, "log", 5.0, 1000.0, unit="N", doc="breakaway force RH"),
+        "v_break": P(0.02, "log", 3e-3, 0.2, unit="m/s", doc="breakaway decay velocity")},
 }
+STICK_CFL_MAX = 2.0  # largest stick_damping dt_sim / mu accepted (RK4 real-axis limit 2.785)
 
 
 class HalfCarState(NamedTuple):
@@ -194,6 +226,16 @@ def drop_data(record: LvmRecord, decimate: int = 20, dt_sim: float = 2e-3,
                           source=str(record.source))
 
 
+def breakaway_law(v, f_break, v_break, stick_damping=2e4, v_stick=1e-3):
+    """Breakaway (static) friction force [N], push-apart positive, of a strut at stroke
+    rate v [m/s] (module doc): -F_s exp(-(v/v_b)^2) tanh(v/w), w = sqrt(v_stick^2 +
+    (F_s/stick_damping)^2); f_break F_s [N] > 0, v_break v_b [m/s] > 0, stick_damping
+    [N s/m] (the slope bound at v = 0), v_stick [m/s]. Pure jnp, smooth in every argument
+    (``stribeck_friction`` with no Coulomb part and the width w)."""
+    w = jnp.sqrt(v_stick**2 + (f_break / stick_damping) ** 2)
+    return stribeck_friction(v, 0.0, f_break, v_break, 0.0, w)
+
+
 def _hermite(pos, vel, tau, dt):
     """Cubic Hermite of grid samples (pos, vel) at k*dt, at tau (clamped to the grid)."""
     n = pos.shape[0] - 1
@@ -213,7 +255,8 @@ class HalfCarDropRig(Model):
     ``with_effect(name)``, ``check_data(data)``; also the simulate.py model (vector field
     of the module docstring, params a dict of scalars, effects static).
     added_mass_kg: at the body centre [kg]; fit_*: base check parameters; v_eps [m/s],
-    v_stribeck [m/s], stop_width [m]: smoothing widths and the fixed Stribeck velocity."""
+    v_stribeck [m/s], stop_width [m]: smoothing widths and the fixed Stribeck velocity;
+    stick_damping [N s/m], v_stick [m/s]: C and v_0 of breakaway_friction (module doc)."""
 
     effects: tuple = ()
     added_mass_kg: float = 0.0
@@ -224,6 +267,8 @@ class HalfCarDropRig(Model):
     v_eps: float = 2e-3
     v_stribeck: float = 1e-2
     stop_width: float = 1e-3
+    stick_damping: float = 2e4
+    v_stick: float = 1e-3
 
     def __post_init__(self):
         bad = [e for e in self.effects if e not in DROP_EFFECTS]
@@ -231,6 +276,9 @@ class HalfCarDropRig(Model):
             raise ValueError(f"effects {self.effects}: allowed once each: {list(DROP_EFFECTS)}")
         if not self.added_mass_kg >= 0:
             raise ValueError(f"added_mass_kg = {self.added_mass_kg}; allowed: >= 0 [kg]")
+        if not (self.stick_damping > 0 and self.v_stick > 0):
+            raise ValueError(f"stick_damping = {self.stick_damping}, v_stick = {self.v_stick}; "
+                             "allowed: > 0 [N s/m], > 0 [m/s]")
         object.__setattr__(self, "effects", tuple(e for e in DROP_EFFECTS if e in self.effects))
 
     def initial_state(self, params, inputs):  # the measured rest state (module docstring)
@@ -247,9 +295,19 @@ class HalfCarDropRig(Model):
             fc = p[f"f_coulomb_{side}"]
             f = f + stribeck_friction(ds, fc, fc + p[f"df_stribeck_{side}"], self.v_stribeck,
                                       0.0, self.v_eps)
+        if "breakaway_friction" in self.effects:
+            f = f + breakaway_law(ds, p[f"f_break_{side}"], p["v_break"], self.stick_damping,
+                                  self.v_stick)
         if "end_stop" in self.effects:
             f = f + p["k_stop"] * softplus(-s - p["stop_gap"], self.stop_width)
         return f
+
+    def stick_mass(self) -> float:
+        """Smallest eigen-mass mu [kg] of the struts' relative motions the fit can reach
+        (module doc; roll inertia at its lower bound when fitted, README otherwise)."""
+        i_min = 40.0 if self.fit_roll_inertia else RIG["i_roll"]
+        ib, ir = 1.0 / (RIG["m_body"] + self.added_mass_kg), RIG["arm"] ** 2 / i_min
+        return 1.0 / (1.0 / RIG["m_unsprung"] + ib + ir + abs(ib - ir))
 
     def vector_field(self, t, y, args):
         p, _ = args
@@ -280,6 +338,12 @@ class HalfCarDropRig(Model):
             raise ValueError(f"data.meas {tuple(data.meas.shape)}, pre {tuple(data.pre.shape)}, "
                              f"weights {tuple(data.weights.shape)}; allowed: (4, n) with n = "
                              f"len(t) = {n} >= 3, (4,), (4,)")
+        if "breakaway_friction" in self.effects:
+            dt_max = STICK_CFL_MAX * self.stick_mass() / self.stick_damping
+            if data.dt_sim > dt_max:
+                raise ValueError(f"data.dt_sim = {data.dt_sim} s with breakaway_friction "
+                                 f"(stick_damping {self.stick_damping} N s/m); allowed: <= "
+                                 f"{dt_max:.3g} s (RK4 stability, module doc)")
 
     def param_spec(self, data: DropData) -> dict[str, ParamSpec]:
         """Base parameters (start values from ``data``), then those of each effect."""
@@ -406,8 +470,8 @@ def signals(theta, data, err) -> dict:
     return out
 
 
-def _diagnoses(rig: HalfCarDropRig, fit: FitResult, data: DropData, err):
-    sig, t, out = signals(fit.theta, data, err), np.asarray(data.t), {}
+def _diagnoses(rig: HalfCarDropRig, theta, data: DropData, err):
+    sig, t, out = signals(theta, data, err), np.asarray(data.t), {}
     for i, c in enumerate(CHANNELS):
         names = ("stroke_rate", "stroke") + ("wheel_velocity",) * c.startswith("unsprung")
         out[c] = diagnose(err["residual"][i], t, {nm: sig[f"{nm}_{c[-2:]}"] for nm in names}
@@ -415,86 +479,78 @@ def _diagnoses(rig: HalfCarDropRig, fit: FitResult, data: DropData, err):
     return out
 
 
-def _step(rig: HalfCarDropRig, data: DropData, fit: FitResult, err, diags, note):
-    spec = rig.param_spec(data)
-    return {"effects": list(rig.effects), "note": note, "k": fit.k, "bic": fit.bic,
-            "identifiable": fit.identifiable, "unidentifiable": list(fit.unidentifiable),
-            "parameters": {k: {"value": v, "stderr": fit.stderr.get(k), "unit": spec[k].unit,
-                               "effect": spec[k].effect} for k, v in fit.theta.items()},
-            "nrmse": {k: v for k, v in err.items() if k != "residual"},
-            "diagnosis": {c: d.summary() for c, d in diags.items()}}
+DropLoopResult = LoopResult  # one result type for every rig (identify/loop.py)
+
+DROP_NEUTRAL = {
+    "seal_friction": {"f_coulomb_LH": 1e-9, "f_coulomb_RH": 1e-9, "df_stribeck_LH": 1e-4,
+                      "df_stribeck_RH": 1e-4},
+    "quadratic_damping": {"c2_LH": 1e-9, "c2_RH": 1e-9},
+    "tire_damping": {"c_t": 1e-9},
+    "sensor_delay": {"delay_unsprung": 0.0},
+    "acquisition_lag": {"acq_lag": 0.0},
+    "end_stop": {"k_stop": 1e-9},
+    "breakaway_friction": {"f_break_LH": 1e-9, "f_break_RH": 1e-9},
+}
+"""Parameter values at which each drop-rig effect reproduces the model without it (the
+nested start and the identifiability gate of identify/loop.py)."""
 
 
-class DropLoopResult(NamedTuple):
-    """report (JSON-ready dict), final and base rig and FitResult, data, split, errors
-    (channel_errors, with the (4, n) residuals) of the base and final fits."""
+def drop_target(data: DropData, rig: HalfCarDropRig, candidates=None, fresh_start=True,
+                max_iter=MAX_ITER) -> Target:
+    """The loop's Target of a drop record (identify/loop.py): the four channels
+    concatenated, weights 1/var per channel, the split of every channel, groups = channels,
+    per-channel diagnoses, the fresh start (c, k and gain back at their defaults)."""
+    rig.check_data(data)
+    n = data.n
+    sp = split_three(n, 10, "interleaved")
+    rows = lambda idx: np.concatenate([np.asarray(idx) + c * n for c in range(4)])
+    groups = {c: np.arange(i * n, (i + 1) * n) for i, c in enumerate(CHANNELS)}
 
-    report: dict
-    rig: HalfCarDropRig
-    fit: FitResult
-    base_rig: HalfCarDropRig
-    base_fit: FitResult
-    data: DropData
-    split: tuple
-    errors_before: dict
-    errors_after: dict
+    def diag(r, theta, e):
+        err = {"residual": np.asarray(e).reshape(4, -1)}
+        return _diagnoses(r, theta, data, err)
+
+    def starts(theta):
+        return [{k: v for k, v in theta.items() if k not in BASE_PHYSICS}] if fresh_start else []
+
+    return Target(data=data, measured=np.asarray(data.meas).ravel(),
+                  weights=np.repeat(np.asarray(data.weights), n),
+                  split=tuple(rows(s) for s in sp), groups=groups, diagnose=diag,
+                  pool=rig.available(data) if candidates is None else list(candidates),
+                  starts=starts, features=None, max_iter=max_iter, kind="drop",
+                  neutral=DROP_NEUTRAL)
 
 
 def close_drop_loop(data: DropData, rig: HalfCarDropRig | None = None, *, candidates=None,
                     n_starts=2, max_effects=3, min_rel_improvement=0.02, fresh_start=True,
-                    seed=0, max_iter=MAX_ITER, progress=None) -> DropLoopResult:
-    """Base fit, then add the best qualifying candidate while one qualifies (docstring).
-    progress: ``progress(message)`` per stage (None: silent) and ``trackjax.progress.tick``
-    over the candidate fits of each step (a bar with ETA for a ``Progress``)."""
-    t0, say, rig = time.time(), progress or (lambda m: None), rig or HalfCarDropRig()
-    split = split_three(data.n, 10, "interleaved")
-    pool = rig.available(data) if candidates is None else list(candidates)
-    fit, err = fit_drop(rig, data, split, n_starts=n_starts, seed=seed, max_iter=max_iter)
-    say(f"base: validation NRMSE {err['validation']['combined']:.4g}")
-    base_fit, base_err, cur = fit, err, rig
-    steps = [_step(rig, data, fit, err, _diagnoses(rig, fit, data, err), "base")]
-    outcome = f"stopped after max_effects = {max_effects}"
-    while len(cur.effects) - len(rig.effects) < max_effects:
-        left = [e for e in pool if e not in cur.effects]
-        if not left:
-            outcome = "every candidate effect is in the model"
-            break
-        fits: dict[str, FitResult] = {}
-        errs: dict[str, dict] = {}
-        fresh = {k: v for k, v in fit.theta.items() if k not in BASE_PHYSICS}
-        label = f"step {len(steps)}: candidate fits"
-        tick(progress, 0, len(left), label)
-        for i_c, name in enumerate(left):
-            for init in (fit.theta, fresh) if fresh_start else (fit.theta,):
-                try:
-                    f, e = fit_drop(cur.with_effect(name), data, split, n_starts=1,
-                                    seed=seed + 1, init=init, max_iter=max_iter)
-                except (RuntimeError, ValueError, FloatingPointError) as exc:
-                    say(f"  {name}: fit failed ({exc})")
-                    continue
-                if name not in fits or f.cost < fits[name].cost:
-                    fits[name], errs[name] = f, e
-            if name in fits:
-                say(f"  {name}: validation NRMSE {fits[name].nrmse_holdout:.4g}")
-            tick(progress, i_c + 1, len(left), label)
-        ranking = rank_candidates(fit, fits, min_rel_improvement)
-        steps[-1]["candidates"] = [c.to_dict() for c in ranking]
-        best = next((c for c in ranking if c.qualifies), None)
-        if best is None:
-            diag = _diagnoses(cur, fit, data, err)
-            outcome = "; ".join(f"{c}: {explain_remaining(d, ranking)}" for c, d in diag.items())
-            break
-        cur, fit, err = cur.with_effect(best.name), fits[best.name], errs[best.name]
-        steps.append(_step(cur, data, fit, err, _diagnoses(cur, fit, data, err),
-                           f"added {best.name}: {best.reason}"))
-        say(f"added {best.name}")
+                    seed=0, max_iter=MAX_ITER, backward=True, progress=None) -> LoopResult:
+    """The loop of identify/loop.py (``run_loop``) on a drop record: base fit, candidates
+    while one qualifies, backward elimination (no discovery: the drop rig has no state
+    feature library). progress: ``progress(message)`` per stage and
+    ``trackjax.progress.tick`` over the candidate fits of each step."""
+    t0, rig = time.time(), rig or HalfCarDropRig()
+    target = drop_target(data, rig, candidates, fresh_start, max_iter)
+    out = run_loop(rig, target, n_starts=n_starts, max_effects=max_effects,
+                   min_rel_improvement=min_rel_improvement, seed=seed, backward=backward,
+                   discover=False, screen_iter=60, progress=progress)
+    split = tuple(np.asarray(s)[: len(s) // 4] for s in target.split)
+    e0 = out["err0"] | {"residual": np.asarray(out["e0"]).reshape(4, -1)}
+    e1 = out["err1"] | {"residual": np.asarray(out["e1"]).reshape(4, -1)}
+    spec = out["rig"].param_spec(data)
     report = {"source": data.source, "n_samples": data.n, "t_settle": data.t_settle,
               "onset_s": data.onset_s, "added_mass_kg": rig.added_mass_kg,
-              "effects_added": [e for e in cur.effects if e not in rig.effects],
-              "nrmse_before": {k: v for k, v in base_err.items() if k != "residual"},
-              "nrmse_after": {k: v for k, v in err.items() if k != "residual"},
-              "outcome": outcome, "steps": steps, "wall_s": time.time() - t0}
-    return DropLoopResult(report, cur, fit, rig, base_fit, data, split, base_err, err)
+              "effects_added": out["effects_added"],
+              "nrmse_before": out["err0"], "nrmse_after": out["err1"],
+              "nrmse_train_before": out["err0"]["train"]["combined"],
+              "nrmse_train_after": out["err1"]["train"]["combined"],
+              "nrmse_holdout_before": out["err0"]["holdout"]["combined"],
+              "nrmse_holdout_after": out["err1"]["holdout"]["combined"],
+              "parameters": param_table(out["fit"], spec, list(out["fit"].theta)),
+              "records": [], "outcome": out["outcome"], "confounded": out["confounded"],
+              "confounded_parameters": out["confounded_parameters"],
+              "backward": out["backward"], "steps": out["steps"], "wall_s": time.time() - t0}
+    return LoopResult(json_ready(report), out["rig"], out["fit"], rig, out["base_fit"], data,
+                      split, out["e0"], out["e1"], target, e0, e1)
 
 
 # ----------------------------------------------------------------------------- modes

@@ -12,6 +12,34 @@ seal_friction: Coulomb + Stribeck (Armstrong-Helouvry, Dupont & Canudas de Wit,
       F_f = [F_c + dF_s exp(-(v/v_s)^2)] tanh(v/v_eps)        (breakaway F_s = F_c + dF_s)
   The viscous term c_v v of that law is the base model's linear damping (laminar tube,
   c_comp/c_reb, c_s); a second copy would make the fit singular, so it is left out.
+  Evaluated by hydraulics.friction.stribeck_friction (c_v = 0), sign reversed: that law
+  gives the force on the rod, negative for v > 0; here F_f > 0 for v > 0.
+dahl_friction: Dahl's presliding friction (hydraulics.friction.dahl_friction: LuGre with
+  g = f_dahl, sigma1 = 0), a bristle state z over the record::
+      dz/dt = v - sigma_dahl |v|_eps z / f_dahl,   F += sigma_dahl z
+  (rate-independent hysteresis: stiffness sigma_dahl at each reversal, saturating at
+  f_dahl). |v|_eps = v coth(v/v_eps), v_eps = the rig's friction_width (seal_friction's
+  width), so the steady force is f_dahl tanh(v/v_eps), seal_friction's Coulomb part:
+  seal_friction (df = 0) is the sigma_dahl -> inf limit (nested). sigma_dahl is bounded
+  (logit, 1e3 .. 1e10 N/m: presliding strokes f/sigma from ~1e-8 m up): data without
+  presliding drive it to the upper bound, where the effect is the simpler seal friction
+  (a fit would otherwise run to sigma ~ 1e127). z(0) = the steady state
+  at the first sample's velocity; exponential step with the mid-step velocity of the
+  half-step grid (friction.py). Neutral: f_dahl -> 0.
+breakaway_friction: stick-slip friction, LuGre (Canudas de Wit et al., IEEE TAC 40 (1995)
+  419; hydraulics.friction.lugre_friction)::
+      dz/dt = v - sigma0 |v|_eps z / g(v),  g = f_c + (f_s - f_c) exp(-(v/v_s)^2),
+      F += sigma0 z                       (f_c_lugre, f_s_lugre, v_s_lugre, sigma0_lugre)
+  sigma1 (micro-damping of the bristles) is fixed at 0: on these rigs sigma1 dz/dt is
+  sigma1 v during presliding and ~0 in sliding, i.e. an extra linear damping confined to
+  the reversals, collinear with the valve/tube's own linear damping (c_comp, c_reb, the
+  laminar tube) on a dyno record; and sigma1 > 0 with a velocity-dependent g can make the
+  model non-passive (Olsson, Astrom, Canudas de Wit, Gafvert & Lischinsky, Eur. J.
+  Control 4 (1998) 176, sec. 4). |v|_eps as for dahl_friction: the steady state is g(v)
+  tanh(v/v_eps), exactly seal_friction's law (f_c = F_c, f_s = F_c + dF_s), which is the
+  sigma0 -> inf limit; the two differ only by the presliding hysteresis of width ~
+  g/sigma0 (CONFOUNDED, nested). sigma0_lugre bounded as sigma_dahl (logit, 1e3 .. 1e10
+  N/m). Neutral: f_c, f_s -> 0.
 gas_heat_transfer: energy equation of the fixed gas mass with a thermal time constant
   tau (Pourmovahed & Otis, J. Dyn. Sys. Meas. Control 112 (1990) 116; gas.py)::
       dT/dt = (T_w - T)/tau - (gamma - 1) T V'/V,    p = p0 (V0/V)(T/T0),  gamma = 1.4 (N2)
@@ -29,6 +57,24 @@ oil_compressibility: compliance of the cylinder oil (Merritt 1967: effective bul
       dF_d/dt = beta A_p^2/V_c (v - u - u_leak),  F_d = F_valve(u)             (GasDamper)
   V_c (and A_p) are fixed rig data: only V_c/beta is identifiable. The gas volume stays
   V0 - A x (the oil changes it by V_c dp/beta, < 1 %, a static effect absorbed by V0).
+series_compliance: a mount / hose stiffness k_mount [N/m] in series with the whole damper
+  (rubber bushes, clevises, the dyno's load train): the measured stroke includes the
+  mount deflection, x_damper = x - F/k_mount, so the damper sees v_d = v - F'/k_mount.
+  With the branch law of oil_compressibility (valve force of GasDamper, tube pressure of
+  HanUnit) and the gas force evaluated at the measured x (quasi-static: the relative
+  error of the force rate is ~ k_gas/k_mount, k_gas = n p A^2/V the gas stiffness, e.g.
+  ~1e3 N/m on the damper defaults against k_mount ~ 1e6 N/m)::
+      HanUnit:   p_c' = K (A_s v - Q - Q_leak),  K = [V_c/beta + A_s^2/k_mount]^-1
+      GasDamper: y' = K (v - u - u_leak),  y = f F_gas(x) + F_valve(u),
+                 K = [1/K_oil + 1/k_mount]^-1, f = K/k_mount, K_oil = beta A_p^2/V_c
+  (springs in series; without oil_compressibility K_oil -> inf: K = k_mount, f = 1, y =
+  the whole force; without series_compliance f = 0), solved by the same SDIRK2
+  (``compliance``). Seal friction, end stop, inertia and the friction states stay at the
+  measured x, v (their share of the mount deflection is neglected). Nearly confounded with
+  oil_compressibility: on HanUnit only V_c/beta + A_s^2/k_mount is identifiable (the two
+  are one spring in series with the tube); on GasDamper they differ only by the gas
+  force's share f, an effect of relative size k_gas/k_mount (CONFOUNDED). Neutral:
+  k_mount -> inf.
 end_stop: smooth penalty (stops.py) at the fitted stroke limit x_stop, F += k softplus(x -
   x_stop, w) (compression bump stop; w rig config).
 leakage: laminar bypass in parallel with the restriction (Merritt 1967: Q_leak = k_leak dp,
@@ -48,6 +94,9 @@ sensor_delay: the force channel lags displacement by delta: the model is evaluat
   x(t - delta), v(t - delta), a(t - delta), cubic Hermite interpolation (slopes v, a and
   central differences of a), times clamped to the record; QuarterCar: q(t - delta).
 
+CONFOUNDED names pairs of effects that one record cannot tell apart (or hardly): adding
+one after the other brings little, and a fit with both is nearly singular.
+
 Integrators (the states run over the whole record, steps h_k = t_{k+1} - t_k; inputs at
 mid-steps from the cubic Hermite of x with slopes v: x_m = (x0+x1)/2 + h(v0-v1)/8,
 v_m = 1.5 (x1-x0)/h - (v0+v1)/4; T_m = (T0+T1)/2):
@@ -56,11 +105,12 @@ v_m = 1.5 (x1-x0)/h - (v0+v1)/4; T_m = (T0+T1)/2):
   Numerica 19 (2010) 209): y1 = e^-z y0 + c0 g0 + ch gm + c1 g1, z = h/tau, weights from
   M_k = int_0^1 u^k z e^{-z(1-u)} du (series for z < 0.5). For z -> 0 it is Simpson's rule
   (RK4's weights); unlike RK4 it stays stable and exact as tau -> 0 (the isothermal limit).
-* compliance (oil_compressibility): L-stable 2-stage SDIRK of order 2 (Alexander, SIAM J.
-  Numer. Anal. 14 (1977) 1006, gamma = 1 - 1/sqrt 2), stable as beta -> inf where it
-  gives the quasi-static model exactly; stage inputs by quadratic interpolation of the
-  half-step values. Explicit RK4 needs h < 2.8 V_c/(beta dQ/dp) (1e-3 s for the seed-001
-  unit at beta = 1 GPa, 5e-4 s for the damper defaults) and fails as beta -> inf.
+* compliance (oil_compressibility, series_compliance): L-stable 2-stage SDIRK of order 2
+  (Alexander, SIAM J. Numer. Anal. 14 (1977) 1006, gamma = 1 - 1/sqrt 2), stable as
+  beta -> inf (or k_mount -> inf) where it gives the quasi-static model exactly; stage
+  inputs by quadratic interpolation of the half-step values. Explicit RK4 needs h < 2.8
+  V_c/(beta dQ/dp) (1e-3 s for the seed-001 unit at beta = 1 GPa, 5e-4 s for the damper
+  defaults) and fails as beta -> inf.
 Excitations (``default_excitation``, ``temperature_ramp``) are chosen so that each effect
 shows: multisine / log sweep 0.5-15 Hz at +-30 mm (dyno-like, equal velocity per line),
 a temperature ramp 27 -> 70 degC for the temperature effects, f_lo <= 1/(2 pi tau) for
@@ -81,12 +131,19 @@ import numpy as np
 from jax import lax
 
 from trackjax._validate import check_choice, check_positive
-from trackjax.hydraulics.smooth import softplus
+from trackjax.hydraulics.friction import (
+    etd_weights,
+    lugre_friction,
+    lugre_steady_force,
+    stribeck_friction,
+)
+from trackjax.hydraulics.stops import end_stop_force
 from trackjax.identify.params import ParamSpec
 
-__all__ = ["EffectInfo", "EFFECTS", "EFFECT_NAMES", "PARAMS", "available_effects",
-           "check_effects", "effect_specs",
-           "friction_force", "stop_force", "viscosity_factor", "hermite_at", "delayed",
+__all__ = ["EffectInfo", "EFFECTS", "EFFECT_NAMES", "PARAMS", "CONFOUNDED",
+           "available_effects", "check_effects", "effect_specs", "confounded_with",
+           "friction_force", "stop_force", "bristle_friction", "bristle_steady_force",
+           "viscosity_factor", "hermite_at", "delayed",
            "half_grid", "interleave", "relax", "split_flow", "compliance", "GAMMA_GAS",
            "default_excitation", "temperature_ramp"]
 
@@ -114,12 +171,19 @@ class EffectInfo:
 EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
     EffectInfo("seal_friction", "Coulomb + Stribeck seal friction, smooth tanh sign", False,
                ALL_RIGS, neutral={"f_coulomb": 1e-12, "df_stribeck": 1e-12}),
+    EffectInfo("dahl_friction", "Dahl presliding friction (hysteresis, bristle stiffness)",
+               False, STRUT_RIGS, stateful=True, neutral={"f_dahl": 1e-12}),
+    EffectInfo("breakaway_friction", "LuGre stick-slip friction: Stribeck curve + presliding",
+               False, STRUT_RIGS, stateful=True,
+               neutral={"f_c_lugre": 1e-12, "f_s_lugre": 1e-12}),
     EffectInfo("gas_heat_transfer", "gas energy equation with thermal time constant tau",
                False, STRUT_RIGS, stateful=True),
     EffectInfo("fluid_inertia", "inertia of the oil slug, F += m a", False, STRUT_RIGS,
                neutral={"l_inertia": 1e-12, "m_inertia": 1e-12}),
     EffectInfo("oil_compressibility", "oil compliance V_c/beta in series with the restriction",
                False, STRUT_RIGS, stateful=True, neutral={"beta_eff": 1e20}),
+    EffectInfo("series_compliance", "mount/hose stiffness k_mount in series with the damper",
+               False, STRUT_RIGS, stateful=True, neutral={"k_mount": 1e20}),
     EffectInfo("end_stop", "smooth bump stop at a fitted stroke limit", False, ALL_RIGS,
                neutral={"x_stop": 10.0}),
     EffectInfo("leakage", "laminar bypass Q = k_leak dp parallel to the restriction", False,
@@ -132,6 +196,38 @@ EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
                ALL_RIGS, neutral={"delay": 0.0}),
 )}
 EFFECT_NAMES = tuple(EFFECTS)
+
+# pairs of effects one record can hardly tell apart (module doc), with the reason
+CONFOUNDED: dict[frozenset, str] = {
+    frozenset({"series_compliance", "oil_compressibility"}):
+        "both are a spring in series with the restriction: on HanUnitRig only V_c/beta + "
+        "A_s^2/k_mount is identifiable; on GasDamperRig they differ only by the gas force's "
+        "share of the mount deflection, of relative size k_gas/k_mount",
+    frozenset({"sensor_delay", "oil_compressibility"}):
+        "on one sinusoid both shift the damping force's phase: a delay d gives c v(t - d) = "
+        "c v + c d w^2 x, a series compliance c v/(1 + i w tau) = c v + c tau w^2 x to first "
+        "order (a spring on one frequency); only several frequencies (d is frequency-"
+        "independent, tau's phase is atan(w tau)) or the delayed gas force separate them",
+    frozenset({"sensor_delay", "series_compliance"}):
+        "as sensor_delay / oil_compressibility: a lag and a series spring both add c tau w^2 "
+        "x on one sinusoid",
+    frozenset({"seal_friction", "breakaway_friction"}):
+        "the same steady Stribeck curve g(v) tanh(v/v_eps) (seal_friction is LuGre's "
+        "sigma0 -> inf limit); they differ only by the presliding hysteresis of width "
+        "g/sigma0 (~10-100 um), invisible unless the stroke reversals resolve it",
+    frozenset({"seal_friction", "dahl_friction"}):
+        "a Coulomb force f tanh(v/v_eps) either way (seal_friction with df = 0 is Dahl's "
+        "sigma -> inf limit); they differ only within a presliding stroke f_dahl/sigma_dahl "
+        "after each reversal",
+    frozenset({"dahl_friction", "breakaway_friction"}):
+        "Dahl is LuGre with f_s = f_c (no Stribeck peak): nested, the same model when the "
+        "record shows no breakaway peak",
+}
+
+
+def confounded_with(name: str) -> dict[str, str]:
+    """{other effect: reason} for the CONFOUNDED pairs that contain ``name``."""
+    return {next(iter(pair - {name})): why for pair, why in CONFOUNDED.items() if name in pair}
 
 
 def check_effects(effects, rig: str) -> tuple[str, ...]:
@@ -167,10 +263,24 @@ PARAMS = {
     "f_coulomb": ("seal_friction", "N", "Coulomb (sliding) seal friction", "log", {}),
     "df_stribeck": ("seal_friction", "N", "breakaway minus Coulomb friction", "log", {}),
     "v_stribeck": ("seal_friction", "m/s", "Stribeck velocity", "log", {}),
+    "f_dahl": ("dahl_friction", "N", "Dahl (saturation) friction force", "log",
+               {"lower": 0.1, "upper": 1e4}),
+    "sigma_dahl": ("dahl_friction", "N/m", "Dahl presliding stiffness", "logit",
+                   {"lower": 1e3, "upper": 1e10}),
+    "f_c_lugre": ("breakaway_friction", "N", "LuGre Coulomb friction force", "log",
+                  {"lower": 0.1, "upper": 1e4}),
+    "f_s_lugre": ("breakaway_friction", "N", "LuGre breakaway (static) friction force", "log",
+                  {"lower": 0.1, "upper": 1e4}),
+    "v_s_lugre": ("breakaway_friction", "m/s", "LuGre Stribeck velocity", "log",
+                  {"lower": 1e-4, "upper": 0.5}),
+    "sigma0_lugre": ("breakaway_friction", "N/m", "LuGre bristle (presliding) stiffness",
+                     "logit", {"lower": 1e3, "upper": 1e10}),
     "tau_gas": ("gas_heat_transfer", "s", "thermal time constant of the gas", "log", {}),
     "l_inertia": ("fluid_inertia", "m", "effective length of the tube's oil slug", "log", {}),
     "m_inertia": ("fluid_inertia", "kg", "effective fluid mass I A_p^2", "log", {}),
     "beta_eff": ("oil_compressibility", "Pa", "effective bulk modulus of the oil", "log", {}),
+    "k_mount": ("series_compliance", "N/m", "mount/hose stiffness in series with the damper",
+                "log", {"lower": 1e4, "upper": 1e10}),
     "x_stop": ("end_stop", "m", "stroke at which the bump stop engages", "log", {}),
     "k_stop": ("end_stop", "N/m", "bump-stop stiffness", "log", {}),
     "k_leak": ("leakage", "m^3/(s Pa)", "bypass conductance parallel to the restriction",
@@ -198,13 +308,29 @@ def effect_specs(effects, init: dict, override: dict | None = None) -> dict[str,
 
 # ---------------------------------------------------------------- pointwise laws
 def friction_force(v, f_coulomb, df_stribeck, v_stribeck, width):
-    """Seal friction, push-apart positive (opposes the stroke rate v) [N]."""
-    return (f_coulomb + df_stribeck * jnp.exp(-((v / v_stribeck) ** 2))) * jnp.tanh(v / width)
+    """Seal friction, push-apart positive (opposes the stroke rate v) [N]:
+    -stribeck_friction(v, F_c, F_c + dF_s, v_s, 0, width) (that law is the force on the
+    rod, negative for v > 0)."""
+    return -stribeck_friction(v, f_coulomb, f_coulomb + df_stribeck, v_stribeck, 0.0, width)
 
 
 def stop_force(x, x_stop, k_stop, width):
-    """Compression bump stop k softplus(x - x_stop, w), push-apart positive [N]."""
-    return k_stop * softplus(x - x_stop, width)
+    """Compression bump stop k softplus(x - x_stop, w), push-apart positive [N]: the upper
+    stop of stops.end_stop_force (x_max = x_stop, no lower stop, no contact damping), whose
+    force along +x is the negative of this one."""
+    return -end_stop_force(x, 0.0, -jnp.inf, x_stop, k_stop, 0.0, width)
+
+
+def bristle_friction(v, v_mid, h, sigma0, f_c, f_s, v_s, width):
+    """Dahl / LuGre friction of the rigs (sigma1 = 0, eps = width [m/s], z(0) at the steady
+    state of v[0]; friction.lugre_friction): v (n,) at the samples, v_mid, h (n-1,) [N]."""
+    z0 = lugre_steady_force(v[0], f_c, f_s, v_s, width) / sigma0
+    return lugre_friction(v, h, sigma0, 0.0, f_c, f_s, v_s, width, z0=z0, v_mid=v_mid)
+
+
+def bristle_steady_force(v, f_c, f_s, v_s, width):
+    """Steady force of ``bristle_friction`` at constant v: g(v) tanh(v/width) [N]."""
+    return lugre_steady_force(v, f_c, f_s, v_s, width)
 
 
 def viscosity_factor(temperature, t0, b):
@@ -250,32 +376,10 @@ def _mid(a):
 
 
 # ---------------------------------------------------------------- relaxation (exponential)
-_S1 = [1.0 / math.factorial(j + 2) for j in range(16)]
-_S2 = [2.0 / math.factorial(j + 3) for j in range(16)]
-
-
-def _series(coef, z):
-    acc = jnp.zeros_like(z)
-    for c in reversed(coef):
-        acc = acc * (-z) + c
-    return z * acc
-
-
-def _etd_weights(z):
-    """e^-z and weights (c0, ch, c1) of int_0^1 z e^{-z(1-u)} g(u) du for quadratic g."""
-    small = z < 0.5
-    zs = jnp.where(small, z, 0.0)
-    zl = jnp.where(small, 1.0, z)
-    m0 = -jnp.expm1(-z)
-    m0l = -jnp.expm1(-zl)
-    m1 = jnp.where(small, _series(_S1, zs), 1.0 - m0l / zl)
-    m2 = jnp.where(small, _series(_S2, zs), 1.0 - 2.0 / zl + 2.0 * m0l / zl**2)
-    return jnp.exp(-z), 2 * m2 - 3 * m1 + m0, 4 * (m1 - m2), 2 * m2 - m1
-
-
 def relax(g_half, y0, h, tau):
-    """Solve y' = (g(t) - y)/tau; g on the half-step grid (2n-1,), h (n-1,); y (n,)."""
-    e, c0, ch, c1 = _etd_weights(h / tau)
+    """Solve y' = (g(t) - y)/tau; g on the half-step grid (2n-1,), h (n-1,); y (n,)
+    (weights: hydraulics.friction.etd_weights, shared with the LuGre integrator)."""
+    e, c0, ch, c1 = etd_weights(h / tau)
     b = c0 * g_half[0:-1:2] + ch * g_half[1::2] + c1 * g_half[2::2]
     step = lambda y, eb: (eb[0] * y + eb[1],) * 2
     y0 = jnp.asarray(y0, b.dtype)

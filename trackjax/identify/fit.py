@@ -52,6 +52,26 @@ stderr is reported as infinite (None in ``to_dict``) because the pseudo-inverse 
 only the minimum-norm one. With autocorrelated residuals these stderr are optimistic by
 about sqrt(n / n_eff).
 
+Priors (MAP). A ParamSpec with ``prior_mean``/``prior_sd`` adds a Gaussian prior: on
+log(theta) (sd = relative width) for positive parameters, on theta for the others. With
+noise variance sigma^2 and the correlated train residual counted as n_eff independent
+samples, -log posterior = (n_eff/n) RSS/(2 sigma^2) + 1/2 sum_j ((g(theta_j) - g(mu_j))/sd_j)^2;
+multiplied by sigma^2 n/n_eff it is the least-squares cost RSS/2 + 1/2 sum_j (sqrt(c) (g -
+g(mu))/sd)^2 with c = sigma^2 n/n_eff = RSS/n_eff, so the prior enters as k_prior extra
+residual rows sqrt(c) (g - g(mu))/sd. c is estimated (``prior_scale=None``): first from
+the start point (RSS/n), then once more from the best start's optimum (RSS/n_eff) with a
+refit from there. ``rss_train``, NRMSE and BIC use the data rows only.
+
+Covariance for reports (``cov``, ``stderr_eff``, ``interval``): the Gauss-Newton posterior
+covariance with the correlated residual counted as n_eff samples, cov_eff = (n/n_eff) cov
+(cov from the full stacked Jacobian, prior rows included). ``interval``: the 95 % Wald
+interval u +/- 1.96 sd_u in the unconstrained variable, mapped back (inside the bounds;
+multiplicative for "log"). ``identifiable`` tests the Jacobian of the data and the
+informative priors only (a weak, range-like prior, ``ParamSpec.prior_weak``, makes any
+direction well posed; that is not identification), and a parameter with
+stderr_eff/|theta| > 1 is also named unidentifiable (``singular``: the null-direction
+names only).
+
 BIC (Schwarz 1978) on the TRAIN set: classic ``n log(RSS/n) + k log n``. Samples of an
 oversampled record are not independent, so by default (``effective_n=True``) the BIC uses
 n_eff = n (1 - rho1)/(1 + rho1) (rho1: lag-1 autocorrelation of the train residual over
@@ -75,7 +95,8 @@ from scipy.optimize import least_squares
 from trackjax._io import json_ready
 from trackjax.identify.params import ParamSpec
 
-__all__ = ["FitResult", "fit_least_squares", "from_unconstrained", "nrmse", "to_unconstrained"]
+__all__ = ["FitResult", "at_bound", "fit_least_squares", "from_unconstrained", "nrmse",
+           "to_unconstrained"]
 
 RCOND = 1e-9  # eigenvalue ratio of the scaled J^T J below which a direction is unidentifiable
 NULL_WEIGHT = 0.1  # weight in the near-null eigenvectors that names a parameter
@@ -216,6 +237,13 @@ class FitResult:
     cond: float
     identifiable: bool
     unidentifiable: list[str]
+    cov: np.ndarray | None = None
+    stderr_eff: dict | None = None
+    interval: dict | None = None
+    at_bound: list | None = None
+    prior_scale: float | None = None
+    n_prior: int = 0
+    singular: list | None = None
 
     def to_dict(self) -> dict:
         """JSON-serialisable dict (``json.dumps(..., allow_nan=False)`` works)."""
@@ -318,12 +346,25 @@ def _seed(key_or_seed) -> np.random.Generator:
     return np.random.default_rng(np.asarray(key).astype(np.uint32).ravel().tolist())
 
 
-def _uncertainty(J, rss, n, k, theta_free, spec_free):
-    """Delta-method stderr, correlation, condition number and unidentifiable names."""
+def _uncertainty(J, rss, n, k, theta_free, spec_free, n_data=None):
+    """Delta-method stderr, correlation, condition number and unidentifiable names.
+    n_data: rows of J that are data (the rest: prior rows); the identifiability test
+    uses the data rows only, the covariance all rows."""
     names = list(spec_free)
     if not np.all(np.isfinite(J)):
         inf = {nm: math.inf for nm in names}
         return inf, dict(inf), np.full((k, k), np.nan), math.inf, False, names
+    if n_data is not None:
+        Jd = J[:n_data]
+        Ad = Jd.T @ Jd
+        dd = np.sqrt(np.diag(Ad))
+        dd = np.where(dd > 0, dd, 1.0)
+        wd, Vd = np.linalg.eigh(Ad / np.outer(dd, dd))
+        null_d = wd <= RCOND * max(float(wd[-1]), np.finfo(float).tiny)
+        bad_d = [nm for nm, wt in zip(names, (Vd[:, null_d] ** 2).sum(axis=1), strict=True)
+                 if null_d.any() and wt > NULL_WEIGHT]
+    else:
+        bad_d = []
     A = J.T @ J
     d = np.sqrt(np.diag(A))
     d = np.where(d > 0, d, 1.0)
@@ -334,6 +375,8 @@ def _uncertainty(J, rss, n, k, theta_free, spec_free):
     cond = float(wmax / w[0]) if w[0] > 0 else math.inf
     weight = (V[:, null] ** 2).sum(axis=1)
     bad = [nm for nm, wt in zip(names, weight, strict=True) if null.any() and wt > NULL_WEIGHT]
+    bad_stats = list(bad)
+    bad = sorted(set(bad) | set(bad_d))
     s2 = rss / (n - k) if n > k else math.inf
     cov_u = s2 * np.linalg.pinv(As, rcond=RCOND, hermitian=True) / np.outer(d, d)
     G = np.array([_dtheta_du(theta_free[nm], spec_free[nm]) for nm in names])
@@ -343,7 +386,7 @@ def _uncertainty(J, rss, n, k, theta_free, spec_free):
         corr = cov_u / np.outer(np.sqrt(np.diag(cov_u)), np.sqrt(np.diag(cov_u)))
     corr = np.where(np.isfinite(corr), corr, 0.0)
     np.fill_diagonal(corr, 1.0)
-    stderr = {nm: (math.inf if nm in bad or n <= k or not math.isfinite(s) else float(s))
+    stderr = {nm: (math.inf if nm in bad_stats or n <= k or not math.isfinite(s) else float(s))
               for nm, s in zip(names, sd, strict=True)}
     rel = {
         nm: (stderr[nm] / abs(theta_free[nm]) if theta_free[nm] != 0 else math.inf)
@@ -354,6 +397,34 @@ def _uncertainty(J, rss, n, k, theta_free, spec_free):
 
 
 # ----------------------------------------------------------------------------- driver
+def _prior_rows(spec_free: dict[str, ParamSpec]):
+    """[(index, spec)] of the free parameters that carry a prior, informative ones first."""
+    rows = [(i, s) for i, s in enumerate(spec_free.values()) if s.prior_sd is not None]
+    return sorted(rows, key=lambda r: r[1].prior_weak)
+
+
+def _prior_g(theta, s: ParamSpec):
+    return jnp.log(theta) if s.positive else theta
+
+
+def at_bound(theta: float, s: ParamSpec, rel: float = 1e-3) -> bool:
+    """True when a bounded ("logit") parameter lies within rel x span of a bound, or a
+    "log" parameter has collapsed below 1e-9 x its spec value (run to zero)."""
+    if s.transform == "logit":
+        span = s.upper - s.lower
+        return bool(theta - s.lower < rel * span or s.upper - theta < rel * span)
+    if s.transform == "log":
+        return bool(theta < 1e-9 * abs(s.value) if s.value else False)
+    return False
+
+
+def _wald(u: float, sd_u: float, s: ParamSpec):
+    if not math.isfinite(sd_u):
+        return None
+    lo, hi = (float(_theta_of(u + z * sd_u, s)) for z in (-1.959964, 1.959964))
+    return [lo, hi] if all(map(math.isfinite, (lo, hi))) else None
+
+
 def fit_least_squares(
     predict: Callable,
     data,
@@ -370,6 +441,7 @@ def fit_least_squares(
     weights=None,
     effective_n: bool = True,
     verbose: bool = False,
+    prior_scale: float | None = None,
 ) -> FitResult:
     """Fit ``spec``'s free parameters to ``measured[train_idx]`` by multi-start least squares.
 
@@ -422,16 +494,38 @@ def fit_least_squares(
         th = {nm: _theta_of(u_vec[i], spec_free[nm]) for i, nm in enumerate(names)}
         return {nm: (th[nm] if nm in th else fixed_j[nm]) for nm in spec}
 
-    def residual(u_vec):
-        y = jnp.asarray(predict(theta_of(u_vec), data))
-        return sw_j * (y[tr_j] - m_tr)
+    priors = _prior_rows(spec_free)
+    pr_idx = [i for i, _ in priors]
+    pr_mu = jnp.array([float(_prior_g(s.prior_mean, s)) for _, s in priors])
+    pr_sd = jnp.array([float(s.prior_sd) for _, s in priors])
+
+    def residual(u_vec, c):
+        th = theta_of(u_vec)
+        y = jnp.asarray(predict(th, data))
+        r = sw_j * (y[tr_j] - m_tr)
+        if not priors:
+            return r
+        g = jnp.stack([_prior_g(th[names[i]], spec_free[names[i]]) for i in pr_idx])
+        return jnp.concatenate([r, jnp.sqrt(c) * (g - pr_mu) / pr_sd])
 
     u_spec = jnp.array([float(_u_of(s.value, s)) for s in spec_free.values()])
     out = jax.eval_shape(lambda u: jnp.asarray(predict(theta_of(u), data)), u_spec)
     if out.shape != (N,):
         raise ValueError(f"predict returned shape {out.shape}; expected (N,) = ({N},)")
-    res_fn = jax.jit(residual)
-    jac_fn = jax.jit(jax.jacfwd(residual) if k <= n else jax.jacrev(residual))
+    res_j = jax.jit(residual)
+    jac_j = jax.jit(jax.jacfwd(residual) if k <= n else jax.jacrev(residual))
+    c_now = [1.0]
+    res_fn = lambda u: res_j(u, c_now[0])
+    jac_fn = lambda u: jac_j(u, c_now[0])
+    if priors:
+        if prior_scale is not None:
+            if not (math.isfinite(prior_scale) and prior_scale > 0):
+                raise ValueError(f"prior_scale = {prior_scale!r}; allowed: finite > 0")
+            c_now[0] = float(prior_scale)
+        else:
+            r0 = np.asarray(res_fn(jnp.asarray(u_spec)))[:n]
+            rss0 = float(r0 @ r0) if np.all(np.isfinite(r0)) else 0.0
+            c_now[0] = max(rss0 / n, np.finfo(float).tiny)
 
     rng = _seed(key_or_seed)
     starts0 = [{nm: s.value for nm, s in spec_free.items()}]
@@ -454,15 +548,42 @@ def fit_least_squares(
                   f"cost={run.cost:.6g} iter={run.n_iter} {run.message}"))
     if best is None:
         raise RuntimeError(f"all {len(starts0)} starts failed: " + "; ".join(notes))
+    if priors and prior_scale is None:
+        rd = best.r[:n]
+        rho_b = max(_lag1(rd, tr), 0.0)
+        ne_b = float(np.clip(n * (1.0 - rho_b) / (1.0 + rho_b), min(2.0, n), n))
+        c_now[0] = max(float(rd @ rd) / ne_b, np.finfo(float).tiny)
+        run = _trust_region(res_fn, jac_fn, best.u, max_iter, tol)
+        if not isinstance(run, str):
+            best = run
 
     th_free = {nm: float(_theta_of(best.u[i], spec_free[nm])) for i, nm in enumerate(names)}
     theta = {nm: (th_free[nm] if nm in th_free else float(fixed[nm])) for nm in spec}
-    rss = 2.0 * best.cost
+    r_data = best.r[:n]
+    rss = float(r_data @ r_data)
+    n_info = n + sum(1 for _, sp in priors if not sp.prior_weak)
     stderr, rel, corr, cond, ident, bad_names = _uncertainty(
-        best.J, rss, n, k, th_free, spec_free
+        best.J, rss, n, k, th_free, spec_free, n_data=n_info if priors else None
     )
-    rho1 = max(_lag1(best.r, tr), 0.0)
+    rho1 = max(_lag1(r_data, tr), 0.0)
     n_eff = float(np.clip(n * (1.0 - rho1) / (1.0 + rho1), min(2.0, n), n))
+    infl = math.sqrt(n / n_eff)
+    sd_arr = np.array([stderr[nm] for nm in names])
+    cov = corr * np.outer(sd_arr, sd_arr) * (n / n_eff) if np.all(np.isfinite(sd_arr)) else None
+    singular = list(bad_names)
+    stderr_eff, interval, bounds = {}, {}, []
+    for i, nm in enumerate(names):
+        sd_e = stderr[nm] * infl
+        g = abs(_dtheta_du(th_free[nm], spec_free[nm]))
+        sd_u = sd_e / g if g > 0 else math.inf
+        if math.isfinite(sd_e) and th_free[nm] != 0 and sd_e / abs(th_free[nm]) > 1.0 \
+                and spec_free[nm].transform != "none":
+            bad_names = sorted(set(bad_names) | {nm})
+        stderr_eff[nm] = sd_e if nm not in bad_names else math.inf
+        interval[nm] = _wald(float(best.u[i]), sd_u, spec_free[nm])
+        if at_bound(th_free[nm], spec_free[nm]):
+            bounds.append(nm)
+    ident = ident and not bad_names
     log_s = math.log(max(rss, np.finfo(float).tiny) / n)
     bic_classic = n * log_s + k * math.log(n)
     bic = n_eff * log_s + k * math.log(n_eff) if effective_n else bic_classic
@@ -480,5 +601,7 @@ def fit_least_squares(
         n_train=int(n), k=k, rho1=rho1, n_eff=n_eff, effective_n=effective_n, bic=bic,
         bic_classic=bic_classic, nrmse_train=nrmse(e, measured, tr), nrmse_holdout=nr_ho,
         n_iter=best.n_iter, converged=best.converged, starts=costs, message=message,
-        cond=cond, identifiable=ident, unidentifiable=bad_names,
+        cond=cond, identifiable=ident, unidentifiable=bad_names, cov=cov,
+        stderr_eff=stderr_eff, interval=interval, at_bound=bounds,
+        prior_scale=c_now[0] if priors else None, n_prior=len(priors), singular=singular,
     )

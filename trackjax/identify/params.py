@@ -24,7 +24,13 @@ class ParamSpec:
     lower/upper: bounds for "logit" (and the range multi-start draws from for the
     others; None = value/10 .. value*10 for "log", value -/+ scale for "none");
     scale: typical magnitude for "none" parameters; unit and doc: for reports;
-    effect: name of the effect that owns it ("base" for the base model).
+    effect: name of the effect that owns it ("base" for the base model);
+    prior_mean, prior_sd: a Gaussian prior (MAP, fit.py "Priors"): on log(value) with
+    standard deviation prior_sd (relative width, e.g. 0.1 = 10 %) for positive parameters
+    ("log", and "logit" with lower >= 0), on the value itself (sd in the spec unit) for the
+    others; None: no prior (the parameter's range, if any, still holds); prior_weak: a
+    range-like default prior, not information (fit.py leaves it out of the
+    identifiability test).
     """
 
     value: float
@@ -35,6 +41,9 @@ class ParamSpec:
     unit: str = ""
     doc: str = ""
     effect: str = "base"
+    prior_mean: float | None = None
+    prior_sd: float | None = None
+    prior_weak: bool = False
 
     def __post_init__(self):
         if self.transform not in ("log", "logit", "none"):
@@ -48,3 +57,17 @@ class ParamSpec:
                     f"ParamSpec lower = {self.lower!r}, value = {self.value!r}, upper = "
                     f"{self.upper!r} with transform 'logit'; allowed: lower < value < upper"
                 )
+        if (self.prior_mean is None) != (self.prior_sd is None):
+            raise ValueError(f"prior_mean = {self.prior_mean!r}, prior_sd = {self.prior_sd!r}; "
+                             "allowed: both given or both None")
+        if self.prior_sd is not None:
+            if not self.prior_sd > 0:
+                raise ValueError(f"prior_sd = {self.prior_sd!r}; allowed: > 0")
+            if self.positive and not self.prior_mean > 0:
+                raise ValueError(f"prior_mean = {self.prior_mean!r} of a positive parameter; "
+                                 "allowed: > 0")
+
+    @property
+    def positive(self) -> bool:
+        """True when the parameter is positive by construction (its prior acts on log)."""
+        return self.transform == "log" or (self.transform == "logit" and self.lower >= 0)

@@ -59,7 +59,7 @@ from trackjax.presets import load_preset
 from trackjax.protocols import Model, Strut
 
 __all__ = ["QuarterCarParams", "QuarterCarState", "QuarterCar", "static_stroke",
-           "quarter_car_preset", "STRUT_KINDS"]
+           "quarter_car_preset", "STRUT_KINDS", "CALIBRATED_FIELDS"]
 
 G = 9.81
 
@@ -80,7 +80,8 @@ class QuarterCarParams:
     body_mass: sprung mass m_b [kg]; axle_mass: unsprung mass m_a [kg];
     tire_stiffness: k_t [N/m]; tire_damping: c_t [N s/m]; gravity: g [m/s^2];
     strut: a Strut (trackjax.protocols; Seed003Strut, ConsistentStrut or HPSUnit of
-      trackjax.hydraulics.strut): ``force(stroke, velocity)``, ``uses_gravity``,
+      trackjax.hydraulics.strut, CalibratedDamperStrut of trackjax.hydraulics.calibrated):
+      ``force(stroke, velocity)``, ``uses_gravity``,
       ``linearisation_strokes()`` and, where ``uses_gravity``, ``stroke_max`` (the top of
       the static-stroke bracket).
     tire_contact_length: length l_c of the tyre's contact patch [m] (>= 0; 0 = point
@@ -226,10 +227,12 @@ class QuarterCar(Model):
         }
 
 
-STRUT_KINDS = ("model1", "model2", "consistent", "consistent3", "valve")
+STRUT_KINDS = ("model1", "model2", "consistent", "consistent3", "valve", "calibrated")
+CALIBRATED_FIELDS = ("spring_stiffness", "damping_scale")
 
 
-def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **overrides):
+def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", calibrated=None,
+                       **overrides):
     """Validated QuarterCarParams from a preset.
 
     strut: "model1" / "model2" (seed 003 eqs. 12 / 14 as written), "consistent" (the
@@ -237,14 +240,24 @@ def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **ove
     rod orifice A12, Model 2's topology) or "valve" (the two-chamber consistent strut with
     its orifice replaced by a nonparametric valve: trackjax.hydraulics.valve.ValveStrut,
     ``valve_segments`` segments per direction (default 8), slopes the secants of the
-    orifice law). ``overrides`` replace vehicle fields (body_mass, axle_mass,
-    tire_stiffness, tire_damping) or strut fields by name.
+    orifice law) or "calibrated" (a coil spring + a calibrated damper,
+    trackjax.hydraulics.calibrated.CalibratedDamperStrut: ``calibrated`` is a
+    trackjax.identify.export.Calibration, e.g. ``load_calibration(path)``; from a file,
+    trackjax.identify.export.calibrated_quarter_car(name, path) does both; the coil spring
+    ``spring_stiffness`` [N/m] and ``damping_scale`` [-] come from the preset's [strut]
+    table where it has them (its other entries describe the other strut kinds), else from
+    ``overrides``; damping_scale defaults to 1). ``overrides`` replace vehicle fields
+    (body_mass, axle_mass, tire_stiffness, tire_damping) or strut fields by name.
     """
     check_choice("strut", strut, STRUT_KINDS)
     overrides = dict(overrides)
     segments = overrides.pop("valve_segments", 8)
     if strut != "valve" and segments != 8:
         raise ValueError(f"valve_segments = {segments!r} is only for strut = 'valve'")
+    if (strut == "calibrated") != (calibrated is not None):
+        raise ValueError(f"calibrated = {type(calibrated).__name__} with strut = {strut!r}; "
+                         "allowed: a Calibration (trackjax.identify.export.load_calibration) "
+                         "exactly when strut = 'calibrated'")
     data = load_preset(name)
     veh = dict(data["vehicle"])
     st = dict(data["strut"])
@@ -254,6 +267,23 @@ def quarter_car_preset(name: str = "seed003_truck", strut: str = "model1", **ove
     s: Strut
     for key, val in overrides.items():
         (veh if key in vehicle_fields else strut_overrides)[key] = val
+    if strut == "calibrated":
+        # duck-typed (Calibration.strut): the vehicles layer does not import identify/
+        # (identify's rigs import this module; tests/test_architecture.py forbids cycles)
+        if not callable(getattr(calibrated, "strut", None)):
+            raise ValueError(f"calibrated = {calibrated!r}; allowed: a trackjax.identify.export."
+                             "Calibration (load_calibration(path)); for a path use "
+                             "trackjax.identify.export.calibrated_quarter_car(name, path)")
+        kw = {k: st[k] for k in CALIBRATED_FIELDS if k in st} | strut_overrides
+        unknown = set(kw) - set(CALIBRATED_FIELDS)
+        if unknown:
+            raise ValueError(f"unknown calibrated strut fields {sorted(unknown)}; allowed: "
+                             f"{list(CALIBRATED_FIELDS)}")
+        if "spring_stiffness" not in kw:
+            raise ValueError(f"spring_stiffness: preset {name!r} has no [strut] spring_stiffness;"
+                             " allowed: pass spring_stiffness=... [N/m] (> 0), or a preset with "
+                             "one (e.g. fsae_quarter_car)")
+        return QuarterCarParams(strut=calibrated.strut(**kw), **veh)
     if strut in ("model1", "model2"):
         st.update(strut_overrides)
         allowed = {f.name for f in dataclasses.fields(Seed003Strut)}
