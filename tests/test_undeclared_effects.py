@@ -35,6 +35,9 @@ TRUTH = {
     "sensor_delay": {"delay": 0.004},
     "gas_heat_transfer": {"tau_gas": 1.0},
 }
+# the candidates: every effect of TRUTH plus a stateful distractor (the full pool of 12 is
+# tests/test_campaign.py's no-effect test; here each case would take minutes)
+POOL = ",".join([k for k in TRUTH if k != "none"] + ["oil_compressibility"])
 
 
 def _excitation(offset, amplitude, f_hi=12.0):
@@ -61,7 +64,8 @@ def _write(rig, truth, t, x, path, rel_noise=0.01):
 def _calibrate(path, tmp_path, *extra):
     report = tmp_path / "report.json"
     rc = main(["calibrate", str(path), "--model", "strut", "--preset", "han2017_unit",
-               "--report", str(report), "--split", "tail", "--starts", "1", *extra])
+               "--report", str(report), "--split", "tail", "--starts", "1",
+               "--candidates", POOL, *extra])
     assert rc == 0
     return json.loads(report.read_text())
 

@@ -225,10 +225,16 @@ def _calibrate_drop(args) -> int:
                          fit_roll_inertia=lv.meta.get("motion") == "roll")
     with progress_of(args) as pr:
         res = close_drop_loop(data, rig, n_starts=args.starts, max_effects=args.max_effects,
-                              progress=pr)
+                              candidates=_names(args.candidates), progress=pr)
     write_report(res, args.report)
     _print_summary(res.report, args.report)
     return 0
+
+
+def _names(text):
+    """'a,b' -> ['a', 'b']; empty or None -> None (every applicable candidate)."""
+    out = [n.strip() for n in (text or "").split(",") if n.strip()]
+    return out or None
 
 
 def _print_summary(r, report_path) -> None:
@@ -282,7 +288,8 @@ def _cmd_calibrate(args) -> int:
         res = close_the_loop(recs if campaign else recs[0], rig=rigs if campaign else rigs[0],
                              n_starts=args.starts, max_effects=args.max_effects,
                              split_mode=args.split, smooth_hz=args.smooth_hz,
-                             per_record=per, prior_width=args.prior_width, progress=pr)
+                             per_record=per, prior_width=args.prior_width,
+                             candidates=_names(args.candidates), progress=pr)
     write_report(res, args.report)
     _print_summary(res.report, args.report)
     if args.export:
@@ -328,6 +335,9 @@ def add_calibrate(cal) -> None:
     cal.add_argument("--per-record", default="",
                      help="parameters fitted per record, comma separated (e.g. p0,v0); the "
                           "others are shared by the campaign (default: none)")
+    cal.add_argument("--candidates", default="",
+                     help="candidate effects, comma separated (default: every effect that "
+                          "applies to the rig and the data)")
     cal.add_argument("--prior-width", type=number("--prior-width"), default=0.1,
                      help="relative sd of the prior on a per-record p0 at its declared charge "
                           "[-] (default 0.1)")

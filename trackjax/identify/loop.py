@@ -406,7 +406,10 @@ def _score(name, rig, fit, target, parent_fit, parent_val, min_rel, alpha=0.05):
     rel = (parent_val - v) / parent_val if parent_val > 0 else 0.0
     lr, p = _lr(parent_fit, fit)
     spec = rig.param_spec(target.data)
-    ok_g, why_g = _gate(name, parent_fit, fit, spec, target.neutral_of(name))
+    neutral = target.neutral_of(name)
+    if name == "discovered":  # every coefficient of a discovered term is neutral at 0
+        neutral = {k: 0.0 for k, s in spec.items() if s.effect == "discovered"}
+    ok_g, why_g = _gate(name, parent_fit, fit, spec, neutral)
     ok_v, ok_l = rel > min_rel, p < alpha
     reason = (f"validation NRMSE {parent_val:.4g} -> {v:.4g} ({100 * rel:+.2f} %, "
               f"{'>' if ok_v else '<='} {100 * min_rel:.3g} %), LR {lr:.1f} (p = {p:.2g}"
