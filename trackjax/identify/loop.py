@@ -423,7 +423,7 @@ def _reduced(c, name, rig, fit, target, parent, pv, min_rel, F, screen_iter):
     identifiable (singular, or relative stderr_eff > 1: a Stribeck excess and its velocity
     on data with Coulomb friction only, say)
     is refitted with those held: at their neutral values where the effect has them, else
-    at their fitted values; the effect's first strength parameter stays free. Returns the
+    at their typical (spec) values; the effect's first strength parameter stays free. Returns the
     reduced candidate when it qualifies (its held parameters are reported as fixed)."""
     if c.gate or c.gate_reason.startswith("at bound"):
         return None
@@ -435,7 +435,9 @@ def _reduced(c, name, rig, fit, target, parent, pv, min_rel, F, screen_iter):
     hold = [k for k in bad if k not in primary]
     if not hold or len(hold) == len(own):
         return None
-    fixed = {k: neu.get(split_name(k)[0], fit.theta[k]) for k in hold}
+    # at the neutral value, else at the spec's typical value (a fitted value of a
+    # parameter the data do not determine may have run off: v_s -> 1e24 m/s)
+    fixed = {k: neu.get(split_name(k)[0], spec[k].value) for k in hold}
     try:
         f2 = F.fit(rig, [dict(fit.theta)], fixed=fixed, max_iter=screen_iter)
     except RuntimeError:
