@@ -131,6 +131,9 @@ def _user_error(argv, capsys, field, runner=main):
     (QC + ["--road", "obstacle", "--obstacle-at", "3"], "--obstacle-at"),
     (QC + ["--settle", "2"], "--settle"),
     (["calibrate", "nope.csv", "--preset", "seed003_truck"], "--preset"),
+    (["calibrate", "drop.lvm", "--export", "unit.toml"], "--export"),
+    (["calibrate", "a.csv", "b.lvm"], "DATA"),
+    (["calibrate", "nope.csv", "--fit-area", "--preset", "han2017_unit"], "--fit-area"),
 ])
 def test_user_errors_exit_2_naming_the_field(argv, field, capsys, tmp_path):
     _user_error([*argv, "--out", str(tmp_path)] if argv[0] == "simulate" else argv, capsys,

@@ -219,6 +219,11 @@ def _calibrate_drop(args) -> int:
     if len(args.data) != 1:
         raise ValueError("DATA: one .lvm drop record at a time (a drop campaign is not "
                          "supported); got " + ", ".join(args.data))
+    for flag, val in (("--export", args.export), ("--per-record", args.per_record),
+                      ("--fit-area", args.fit_area), ("--plots", args.plots)):
+        if val:
+            raise ValueError(f"{flag} is for strut and quarter-car records; a .lvm drop "
+                             "record takes --report, --starts, --max-effects, --candidates")
     lv = load_half_car_drop(args.data[0])
     data = drop_data(lv)
     rig = HalfCarDropRig(added_mass_kg=float(lv.meta.get("added_mass") or 0.0),
@@ -270,6 +275,10 @@ def _cmd_calibrate(args) -> int:
 
     if args.preset != "auto":
         _check_rig_preset(args.model, args.preset)
+    if args.fit_area and (args.model != "strut" or args.preset not in (
+            "auto", "gas_damper", "gas-damper")):
+        raise ValueError(f"--fit-area with --model {args.model} --preset {args.preset}; "
+                         "allowed only with --model strut --preset gas_damper")
     recs = [load_any(d, args.format, args.columns) for d in args.data]
     preset = args.preset
     if preset == "auto":
