@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -124,7 +125,8 @@ def path_a(args) -> dict:
     from trackjax.stepsize import check_step
 
     t0 = time.time()
-    path = Path(args.data) / "damper_dyno" / DYNO_FILE
+    # relative to the working directory: no absolute path in the committed results
+    path = Path(os.path.relpath(args.data)) / "damper_dyno" / DYNO_FILE
     if not path.is_file():
         say(f"path (a): {path} not found (the shared data folder): skipped")
         return {"skipped": f"{DYNO_FILE} not found under {args.data}"}

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import warnings
@@ -128,7 +129,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="family,single,heat")
     ap.add_argument("--fresh", action="store_true")
     a = ap.parse_args(argv)
-    data_dir, docs = Path(a.data), Path(a.out)
+    # relative to the working directory: no absolute path goes into the committed results
+    data_dir, docs = Path(os.path.relpath(a.data)), Path(a.out)
     if not (data_dir / "damper_dyno").is_dir():
         print(f"no damper_dyno data under {data_dir}: skipped")
         return 0

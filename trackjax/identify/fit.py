@@ -411,8 +411,9 @@ def at_bound(theta: float, s: ParamSpec, rel: float = 1e-3) -> bool:
     """True when a bounded ("logit") parameter lies within rel x span of a bound, or a
     "log" parameter has collapsed below 1e-9 x its spec value (run to zero)."""
     if s.transform == "logit":
-        span = s.upper - s.lower
-        return bool(theta - s.lower < rel * span or s.upper - theta < rel * span)
+        lo, hi = _bounds(s)
+        span = hi - lo
+        return bool(theta - lo < rel * span or hi - theta < rel * span)
     if s.transform == "log":
         return bool(theta < 1e-9 * abs(s.value) if s.value else False)
     return False

@@ -104,7 +104,7 @@ def auto_smooth_hz(t, x) -> float:
     if not p.sum() > 0:
         return SMOOTH_HZ_RANGE[1]
     f = np.fft.rfftfreq(x.size, float(np.median(np.diff(t))))
-    f99 = f[min(np.searchsorted(np.cumsum(p) / p.sum(), 0.9999), f.size - 1)]
+    f99 = f[min(int(np.searchsorted(np.cumsum(p) / p.sum(), 0.9999)), f.size - 1)]
     return float(np.clip(SMOOTH_FACTOR * f99, *SMOOTH_HZ_RANGE))
 
 
@@ -213,7 +213,7 @@ class LoopResult:
 
     def record(self, i: int) -> LoopResult:
         """The result seen from record i of a campaign (plots, per-record reports)."""
-        if not isinstance(self.rig, Campaign):
+        if not isinstance(self.rig, Campaign) or not isinstance(self.base_rig, Campaign):
             return self
         sl = record_slices([np.asarray(d.F).size for d in self.data])[i]
         n0 = sl.start
@@ -272,7 +272,8 @@ class _Fitter:
     """Fits of one loop: the target, the prior scale, the jitted predictions."""
 
     def __init__(self, target: Target, seed: int):
-        self.t, self.seed, self.c = target, seed, None
+        self.t, self.seed = target, seed
+        self.c: float | None = None
         self.n_fits = 0
         self.held: dict = {}  # parameters held by accepted reduced candidates
 
@@ -304,7 +305,9 @@ class _Fitter:
             self.n_fits += 1
             if best is None or f.cost < best.cost:
                 best = f
-        if self.c is None and best is not None and best.prior_scale is not None:
+        if best is None:
+            raise RuntimeError("every start of the fit failed")
+        if self.c is None and best.prior_scale is not None:
             self.c = best.prior_scale
         return best
 
@@ -369,9 +372,9 @@ def _gate(name, parent: FitResult, child: FitResult, spec, neutral) -> tuple[boo
     if z and max(z.values()) < 1.959964:
         worst = ", ".join(f"{k} z = {v:.2g}" for k, v in z.items())
         return False, f"95 % interval includes the neutral value ({worst})"
-    weak = sorted(set(child.unidentifiable) - set(parent.unidentifiable) - set(new_bad))
+    loose = sorted(set(child.unidentifiable) - set(parent.unidentifiable) - set(new_bad))
     return True, ("identifiable" + (f", strength z = {max(z.values()):.3g}" if z else "")
-                  + (f"; not determined (rel. stderr > 1): {', '.join(weak)}" if weak else ""))
+                  + (f"; not determined (rel. stderr > 1): {', '.join(loose)}" if loose else ""))
 
 
 @dataclasses.dataclass
@@ -824,7 +827,7 @@ def close_the_loop(record, model: str = "strut", preset: str = "gas_damper",
                    fit_offset: bool | None = None, *, rig: Rig | None = None,
                    n_segments: int = 10, split_mode: str = "interleaved", n_starts: int = 2,
                    max_effects: int = 4, candidates=None, seed: int = 0, decimate: int = 1,
-                   smooth_window=None, smooth_hz: float = DEFAULT_SMOOTH_HZ,
+                   smooth_window=None, smooth_hz: float | None = DEFAULT_SMOOTH_HZ,
                    min_rel_improvement: float = 0.02, fixed=None, per_record=(),
                    prior_width: float = 0.1, loro: bool = True, backward: bool = True,
                    discover: bool = True, max_iter: int = 60, progress=None) -> LoopResult:
@@ -860,7 +863,7 @@ def close_the_loop(record, model: str = "strut", preset: str = "gas_damper",
         rigs = [rig] * len(records)
     if len(rigs) != len(records):
         raise ValueError(f"{len(rigs)} rigs for {len(records)} records; allowed: one per record")
-    spec0 = rigs[0].param_spec()
+    spec0 = rigs[0].param_spec(None)
     known = set(spec0) | set(fx.PARAMS) | {"a_rod"}
     bad = [n for n in per_record if n not in known]
     if bad:
@@ -873,7 +876,8 @@ def close_the_loop(record, model: str = "strut", preset: str = "gas_damper",
             if "p0" in per_record and rec.meta.get("gas_charge_abs_Pa"):
                 pr["p0"] = (float(rec.meta["gas_charge_abs_Pa"]), float(prior_width))
             priors.append(pr)
-        rig_obj = Campaign(rigs, per_record, priors, sources=[r.source for r in records])
+        rig_obj: Rig | Campaign = Campaign(rigs, per_record, priors,
+                                           sources=[r.source for r in records])
     else:
         rig_obj = rigs[0]
     target, datas = strut_target(records, rig_obj, smooth_window=smooth_window,

@@ -70,4 +70,5 @@ class ParamSpec:
     @property
     def positive(self) -> bool:
         """True when the parameter is positive by construction (its prior acts on log)."""
-        return self.transform == "log" or (self.transform == "logit" and self.lower >= 0)
+        return self.transform == "log" or (self.transform == "logit" and self.lower is not None
+                                            and self.lower >= 0)

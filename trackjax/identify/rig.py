@@ -234,7 +234,7 @@ class _Rig:
                     cfg[key] = _plain(val.to_dict())
             else:
                 cfg[key] = _plain(val)
-        cfg["init"] = {k: float(v) for k, v in self._init.items()}
+        cfg["init"] = {k: float(v) for k, v in self._init.items()}  # type: ignore[assignment]
         return cfg
 
     def _extra_specs(self) -> dict[str, ParamSpec]:
@@ -396,10 +396,12 @@ class _StrutRig(_Rig):
             u = fx.split_flow(self._D, q, c_s, w, k_leak) if self.has("leakage") else w
             force = force + self._branch_scale * self._D(u, c_s, q)
         if self.has("dahl_friction"):
+            assert half is not None  # set above whenever a bristle state is on
             force = force + fx.bristle_friction(v, half[1][1::2], half[2], th["sigma_dahl"],
                                                 th["f_dahl"], th["f_dahl"], 1.0,
                                                 self.friction_width)
         if self.has("breakaway_friction"):
+            assert half is not None  # set above whenever a bristle state is on
             force = force + fx.bristle_friction(v, half[1][1::2], half[2], th["sigma0_lugre"],
                                                 th["f_c_lugre"], th["f_s_lugre"],
                                                 th["v_s_lugre"], self.friction_width)
